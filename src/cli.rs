@@ -1,0 +1,35 @@
+//! The command line (clap). `main.rs` turns it into library calls; no clap type goes further.
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+/// Multi-robot mapping: simulate robots, build and merge their maps, score them.
+#[derive(Debug, Parser)]
+#[command(name = "mrmap", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do; without a command, runs the built-in default scenario into ./out.
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run a scenario headless to its end and write its outputs.
+    Run {
+        /// Scenario file (TOML), or the name of a built-in scenario (arena1-two, classroom-two, classroom-three).
+        scenario: PathBuf,
+        /// Output directory; replaced when the run succeeds.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// Seed of every random source (overrides the scenario's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Simulated seconds (overrides the scenario's).
+        #[arg(long, allow_negative_numbers = true)]
+        duration: Option<f64>,
+        /// No progress bar.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+}

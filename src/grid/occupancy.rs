@@ -1,0 +1,154 @@
+//! The occupancy grid: log-odds per cell, with a ternary view (free / occupied / unknown).
+
+use super::GridGeometry;
+
+/// What a cell is believed to be.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum CellState {
+    /// No information, or not enough to decide.
+    Unknown,
+    /// Believed free.
+    Free,
+    /// Believed occupied.
+    Occupied,
+}
+
+/// Log-odds of a probability.
+pub fn log_odds(p: f64) -> f32 {
+    (p / (1.0 - p)).ln() as f32
+}
+
+/// Probability of a log-odds value.
+pub fn probability(l: f32) -> f64 {
+    1.0 - 1.0 / (1.0 + (l as f64).exp())
+}
+
+/// Where the ternary view draws its lines, as log-odds. A cell with log-odds exactly 0 was never
+/// observed (or perfectly undecided) and is always unknown.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Thresholds {
+    /// A cell is occupied above this log-odds.
+    pub occupied: f32,
+    /// A cell is free below this log-odds.
+    pub free: f32,
+}
+
+impl Default for Thresholds {
+    /// The ROS map_server defaults: occupied above p = 0.65, free below p = 0.196.
+    fn default() -> Self {
+        Self {
+            occupied: log_odds(0.65),
+            free: log_odds(0.196),
+        }
+    }
+}
+
+impl Thresholds {
+    /// The ternary state of a log-odds value.
+    pub fn classify(&self, l: f32) -> CellState {
+        if l > self.occupied {
+            CellState::Occupied
+        } else if l < self.free {
+            CellState::Free
+        } else {
+            CellState::Unknown
+        }
+    }
+}
+
+/// A log-odds occupancy grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OccupancyGrid {
+    geometry: GridGeometry,
+    log_odds: Vec<f32>,
+    thresholds: Thresholds,
+}
+
+/// Log-odds stored for a cell read as certainly occupied / free from a ternary source.
+pub const CERTAIN_LOG_ODDS: f32 = 4.0;
+
+impl OccupancyGrid {
+    /// An all-unknown grid.
+    pub fn new(geometry: GridGeometry) -> Self {
+        let n = geometry.len();
+        Self {
+            geometry,
+            log_odds: vec![0.0; n],
+            thresholds: Thresholds::default(),
+        }
+    }
+
+    /// A grid from ternary states (row-major, row 0 at the bottom).
+    pub fn from_states(geometry: GridGeometry, states: &[CellState]) -> Self {
+        assert_eq!(states.len(), geometry.len(), "one state per cell");
+        let log_odds = states
+            .iter()
+            .map(|s| match s {
+                CellState::Unknown => 0.0,
+                CellState::Free => -CERTAIN_LOG_ODDS,
+                CellState::Occupied => CERTAIN_LOG_ODDS,
+            })
+            .collect();
+        Self {
+            geometry,
+            log_odds,
+            thresholds: Thresholds::default(),
+        }
+    }
+
+    /// The grid's geometry.
+    pub fn geometry(&self) -> &GridGeometry {
+        &self.geometry
+    }
+    /// Log-odds per cell.
+    pub fn log_odds(&self) -> &[f32] {
+        &self.log_odds
+    }
+    /// Mutable log-odds per cell.
+    pub fn log_odds_mut(&mut self) -> &mut [f32] {
+        &mut self.log_odds
+    }
+    /// The thresholds of the ternary view.
+    pub fn thresholds(&self) -> Thresholds {
+        self.thresholds
+    }
+    /// Sets the thresholds of the ternary view.
+    pub fn set_thresholds(&mut self, thresholds: Thresholds) {
+        self.thresholds = thresholds;
+    }
+    /// Ternary state of the cell at a flat index.
+    pub fn state(&self, index: usize) -> CellState {
+        self.thresholds.classify(self.log_odds[index])
+    }
+    /// Ternary state of every cell.
+    pub fn states(&self) -> Vec<CellState> {
+        self.log_odds
+            .iter()
+            .map(|&l| self.thresholds.classify(l))
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pose::pose;
+
+    #[test]
+    fn ternary_view_follows_thresholds() {
+        let g = GridGeometry::new(0.1, pose(0.0, 0.0, 0.0), 3, 1).unwrap();
+        let grid = OccupancyGrid::from_states(
+            g,
+            &[CellState::Free, CellState::Unknown, CellState::Occupied],
+        );
+        assert_eq!(
+            grid.states(),
+            vec![CellState::Free, CellState::Unknown, CellState::Occupied]
+        );
+        let t = Thresholds::default();
+        assert_eq!(t.classify(log_odds(0.66)), CellState::Occupied);
+        assert_eq!(t.classify(log_odds(0.64)), CellState::Unknown);
+        assert_eq!(t.classify(log_odds(0.19)), CellState::Free);
+        assert!((probability(log_odds(0.3)) - 0.3).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,112 @@
+//! Atomic outputs: a file is written beside its destination and renamed over it; an output
+//! directory is filled in a hidden staging directory that replaces the destination only when
+//! everything in it has been written. A failed or interrupted run leaves no half-written result.
+
+use crate::error::{Error, Result};
+use std::path::{Path, PathBuf};
+
+fn staging_name(path: &Path, tag: &str) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    let parent = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    parent.join(format!(".{name}.{tag}-{}", std::process::id()))
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same directory and a rename.
+pub fn write_file_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = staging_name(path, "tmp");
+    std::fs::write(&tmp, bytes)
+        .and_then(|_| std::fs::rename(&tmp, path))
+        .map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            Error::output(path, e)
+        })
+}
+
+/// A directory being filled; it becomes `target` on `commit`, and vanishes if dropped before.
+pub struct StagedDir {
+    target: PathBuf,
+    staging: PathBuf,
+    committed: bool,
+}
+
+impl StagedDir {
+    /// Starts staging the directory `target` (which need not exist yet).
+    pub fn new(target: &Path) -> Result<Self> {
+        let staging = staging_name(target, "partial");
+        if staging.exists() {
+            std::fs::remove_dir_all(&staging).map_err(|e| Error::output(&staging, e))?;
+        }
+        std::fs::create_dir_all(&staging).map_err(|e| Error::output(&staging, e))?;
+        Ok(Self {
+            target: target.to_path_buf(),
+            staging,
+            committed: false,
+        })
+    }
+
+    /// Path of `relative` inside the staging directory; its parent directories are created.
+    pub fn path(&self, relative: impl AsRef<Path>) -> Result<PathBuf> {
+        let p = self.staging.join(relative);
+        if let Some(parent) = p.parent() {
+            std::fs::create_dir_all(parent).map_err(|e| Error::output(parent, e))?;
+        }
+        Ok(p)
+    }
+
+    /// The final location.
+    pub fn target(&self) -> &Path {
+        &self.target
+    }
+
+    /// Replaces `target` by the staged directory.
+    pub fn commit(mut self) -> Result<PathBuf> {
+        if self.target.exists() {
+            std::fs::remove_dir_all(&self.target).map_err(|e| Error::output(&self.target, e))?;
+        }
+        std::fs::rename(&self.staging, &self.target).map_err(|e| Error::output(&self.target, e))?;
+        self.committed = true;
+        Ok(self.target.clone())
+    }
+}
+
+impl Drop for StagedDir {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_dir_all(&self.staging);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn staged_dir_appears_only_on_commit() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("out");
+        {
+            let staged = StagedDir::new(&target).unwrap();
+            std::fs::write(staged.path("a/b.txt").unwrap(), "x").unwrap();
+            assert!(!target.exists());
+        }
+        assert!(!target.exists());
+        assert_eq!(
+            std::fs::read_dir(dir.path()).unwrap().count(),
+            0,
+            "staging removed"
+        );
+        std::fs::create_dir(&target).unwrap();
+        std::fs::write(target.join("old.txt"), "old").unwrap();
+        let staged = StagedDir::new(&target).unwrap();
+        std::fs::write(staged.path("new.txt").unwrap(), "new").unwrap();
+        staged.commit().unwrap();
+        assert!(target.join("new.txt").exists() && !target.join("old.txt").exists());
+    }
+}

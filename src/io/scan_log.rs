@@ -1,0 +1,281 @@
+//! The scan log written by `mrmap run` (`scans.log`): plain text, one record per line, replayable
+//! without the simulator. Everything a robot's SLAM may use is in it, and nothing of the truth.
+//!
+//! ```text
+//! # mrmap scan log 1
+//! LIDAR <robot> <beams> <first_bearing_rad> <increment_rad> <max_range_m>
+//! SCAN <robot> <time_s> <odom_x> <odom_y> <odom_theta> <range_0> … <range_{beams-1}>
+//! ```
+//! `LIDAR` lines come first, one per robot. Bearings are relative to the robot's heading,
+//! counter-clockwise; ranges are metres with millimetre precision, `-` for no return. Odometry is
+//! in the robot's own odometry frame (metres, radians).
+
+use crate::error::{Error, Result};
+use crate::pose::{Pose2, pose, xy_theta};
+use crate::sim::ScanReading;
+use std::io::{BufRead, Write};
+use std::path::Path;
+
+/// First line of every scan log.
+pub const HEADER: &str = "# mrmap scan log 1";
+
+/// A laser as described in a log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogLidar {
+    /// Robot name.
+    pub robot: String,
+    /// Beams per scan.
+    pub beams: usize,
+    /// Bearing of beam 0 relative to the heading (rad).
+    pub first_bearing: f64,
+    /// Angle between consecutive beams (rad).
+    pub increment: f64,
+    /// Largest range (m).
+    pub max_range: f64,
+}
+
+/// A scan as read back from a log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogScan {
+    /// Index into the log's lidars.
+    pub robot: usize,
+    /// Time (s).
+    pub time: f64,
+    /// Odometry pose.
+    pub odometry: Pose2,
+    /// Ranges (m); `f32::INFINITY` for no return.
+    pub ranges: Vec<f32>,
+}
+
+/// A whole log.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ScanLog {
+    /// One laser per robot.
+    pub lidars: Vec<LogLidar>,
+    /// The scans in time order.
+    pub scans: Vec<LogScan>,
+}
+
+/// Writes the header and the `LIDAR` lines.
+pub fn write_header(out: &mut impl Write, lidars: &[LogLidar]) -> std::io::Result<()> {
+    writeln!(out, "{HEADER}")?;
+    for l in lidars {
+        writeln!(
+            out,
+            "LIDAR {} {} {:.9} {:.9} {:.4}",
+            l.robot, l.beams, l.first_bearing, l.increment, l.max_range
+        )?;
+    }
+    Ok(())
+}
+
+/// Writes one `SCAN` line.
+pub fn write_scan(
+    out: &mut impl Write,
+    robot_name: &str,
+    reading: &ScanReading,
+) -> std::io::Result<()> {
+    let (x, y, t) = xy_theta(&reading.odometry);
+    write!(
+        out,
+        "SCAN {robot_name} {:.4} {x:.6} {y:.6} {t:.6}",
+        reading.time
+    )?;
+    // Millimetres as integers: the same digits as `{:.3}`, without float formatting's cost.
+    let mut line = Vec::with_capacity(reading.ranges.len() * 7 + 1);
+    for r in &reading.ranges {
+        if r.is_finite() {
+            let mm = (f64::from(*r) * 1000.0).round() as u64;
+            line.extend_from_slice(format!(" {}.{:03}", mm / 1000, mm % 1000).as_bytes());
+        } else {
+            line.extend_from_slice(b" -");
+        }
+    }
+    line.push(b'\n');
+    out.write_all(&line)
+}
+
+/// Reads a scan log, with an error naming the line of any malformed record.
+pub fn read(path: &Path) -> Result<ScanLog> {
+    let file = std::fs::File::open(path)
+        .map_err(|e| Error::bad_input(path, format!("cannot read scan log: {e}")))?;
+    parse(path, std::io::BufReader::new(file))
+}
+
+/// Parses a scan log from `input`; `path` names it in errors.
+pub fn parse(path: &Path, input: impl BufRead) -> Result<ScanLog> {
+    let mut log = ScanLog::default();
+    let mut last_time = f64::NEG_INFINITY;
+    for (k, line) in input.lines().enumerate() {
+        let n = k + 1;
+        let bad = |m: String| Error::bad_input(path, format!("line {n}: {m}"));
+        let line = line.map_err(|e| bad(format!("cannot read: {e}")))?;
+        if k == 0 && line.trim() != HEADER {
+            return Err(bad(format!("not an mrmap scan log (expected `{HEADER}`)")));
+        }
+        let fields: Vec<&str> = line.split_whitespace().collect();
+        let number = |i: usize, what: &str| -> Result<f64> {
+            let s = fields
+                .get(i)
+                .ok_or_else(|| bad(format!("missing {what}")))?;
+            s.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| bad(format!("{what} `{s}` is not a finite number")))
+        };
+        match fields.first() {
+            None => {}
+            Some(t) if t.starts_with('#') => {}
+            Some(&"LIDAR") => {
+                if !log.scans.is_empty() {
+                    return Err(bad("LIDAR lines must come before the first SCAN".into()));
+                }
+                let robot = fields
+                    .get(1)
+                    .ok_or_else(|| bad("missing robot name".into()))?
+                    .to_string();
+                let beams = number(2, "beam count")?;
+                if beams < 1.0 || beams.fract() != 0.0 {
+                    return Err(bad(format!("beam count {beams} is not a positive integer")));
+                }
+                log.lidars.push(LogLidar {
+                    robot,
+                    beams: beams as usize,
+                    first_bearing: number(3, "first bearing")?,
+                    increment: number(4, "increment")?,
+                    max_range: number(5, "max range")?,
+                });
+            }
+            Some(&"SCAN") => {
+                let name = fields
+                    .get(1)
+                    .ok_or_else(|| bad("missing robot name".into()))?;
+                let robot = log
+                    .lidars
+                    .iter()
+                    .position(|l| l.robot == *name)
+                    .ok_or_else(|| bad(format!("robot `{name}` has no LIDAR line")))?;
+                let time = number(2, "time")?;
+                if time < last_time {
+                    return Err(bad(format!(
+                        "time {time} goes back (previous scan at {last_time})"
+                    )));
+                }
+                last_time = time;
+                let odometry = pose(
+                    number(3, "odometry x")?,
+                    number(4, "odometry y")?,
+                    number(5, "odometry theta")?,
+                );
+                let beams = log.lidars[robot].beams;
+                if fields.len() != 6 + beams {
+                    return Err(bad(format!(
+                        "{} ranges, but `{name}` has {beams} beams",
+                        fields.len().saturating_sub(6)
+                    )));
+                }
+                let mut ranges = Vec::with_capacity(beams);
+                for i in 0..beams {
+                    if fields[6 + i] == "-" {
+                        ranges.push(f32::INFINITY);
+                    } else {
+                        let r = number(6 + i, "range")?;
+                        if r < 0.0 {
+                            return Err(bad(format!("range {r} is negative")));
+                        }
+                        ranges.push(r as f32);
+                    }
+                }
+                log.scans.push(LogScan {
+                    robot,
+                    time,
+                    odometry,
+                    ranges,
+                });
+            }
+            Some(other) => return Err(bad(format!("unknown record `{other}`"))),
+        }
+    }
+    if log.scans.is_empty() {
+        return Err(Error::bad_input(path, "the log has no SCAN line"));
+    }
+    Ok(log)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> (Vec<LogLidar>, Vec<ScanReading>) {
+        let lidars = vec![LogLidar {
+            robot: "r0".into(),
+            beams: 3,
+            first_bearing: -1.0,
+            increment: 1.0,
+            max_range: 8.0,
+        }];
+        let scans = vec![
+            ScanReading {
+                robot: 0,
+                time: 0.0,
+                odometry: pose(0.0, 0.0, 0.0),
+                ranges: vec![1.25, f32::INFINITY, 7.5],
+            },
+            ScanReading {
+                robot: 0,
+                time: 0.1,
+                odometry: pose(0.05, -0.01, 0.02),
+                ranges: vec![1.2, 3.0, f32::INFINITY],
+            },
+        ];
+        (lidars, scans)
+    }
+
+    #[test]
+    fn written_log_reads_back() {
+        let (lidars, scans) = sample();
+        let mut buf = Vec::new();
+        write_header(&mut buf, &lidars).unwrap();
+        for s in &scans {
+            write_scan(&mut buf, "r0", s).unwrap();
+        }
+        let log = parse(Path::new("x.log"), buf.as_slice()).unwrap();
+        assert_eq!(log.lidars, lidars);
+        assert_eq!(log.scans.len(), 2);
+        assert_eq!(log.scans[0].ranges, scans[0].ranges);
+        assert!((log.scans[1].odometry.translation.x - 0.05).abs() < 1e-9);
+    }
+
+    #[test]
+    fn malformed_lines_are_named() {
+        let (lidars, scans) = sample();
+        let mut buf = Vec::new();
+        write_header(&mut buf, &lidars).unwrap();
+        write_scan(&mut buf, "r0", &scans[1]).unwrap();
+        let good = String::from_utf8(buf).unwrap();
+        let cases = [
+            (format!("{good}SCAN r0 0.2 0 0 0 1 2\n"), "line 4: 2 ranges"),
+            (
+                format!("{good}SCAN r0 0.05 0 0 0 1 2 3\n"),
+                "line 4: time 0.05 goes back",
+            ),
+            (
+                format!("{good}SCAN r9 0.3 0 0 0 1 2 3\n"),
+                "line 4: robot `r9`",
+            ),
+            (
+                format!("{good}SCAN r0 0.3 0 nan 0 1 2 3\n"),
+                "line 4: odometry y",
+            ),
+            (format!("{good}FOO\n"), "line 4: unknown record"),
+            ("hello\n".to_string(), "line 1: not an mrmap scan log"),
+            (format!("{HEADER}\n"), "no SCAN line"),
+        ];
+        for (text, expect) in cases {
+            let err = parse(Path::new("x.log"), text.as_bytes())
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains(expect) && err.starts_with("x.log"), "{err}");
+        }
+    }
+}

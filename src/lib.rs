@@ -1,0 +1,17 @@
+//! mrmap: multi-robot mapping research — a Stage-like 2D simulator, per-robot grid SLAM, map
+//! exchange and merging, and scoring against the ground truth.
+//!
+//! Data flows one way: [`scenario`] → [`world`] (truth) → [`sim`] (scans, odometry) → SLAM →
+//! exchange → merge → score → report. See `docs/ARCHITECTURE.md`.
+#![warn(missing_docs)]
+
+pub mod error;
+pub mod grid;
+pub mod io;
+pub mod pose;
+pub mod run;
+pub mod scenario;
+pub mod sim;
+pub mod world;
+
+pub use error::{Error, Result};

@@ -1,0 +1,261 @@
+//! The headless run: a scenario simulated to its end, with every output written atomically into
+//! the output directory (truth map, trajectories, scan log, report).
+
+use crate::error::{Error, Result};
+use crate::io::atomic::StagedDir;
+use crate::io::scan_log::{self, LogLidar};
+use crate::pose::{Pose2, xy_theta};
+use crate::scenario::{Scenario, builtin};
+use crate::sim::Simulation;
+use serde::Serialize;
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// How to run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Output directory (replaced at the end of a successful run).
+    pub out: PathBuf,
+    /// Overrides the scenario's seed.
+    pub seed: Option<u64>,
+    /// Overrides the scenario's duration (s).
+    pub duration: Option<f64>,
+    /// Draw a progress bar on stderr.
+    pub progress: bool,
+}
+
+/// A pose in a JSON output: metres and radians.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct JsonPose {
+    /// x (m).
+    pub x: f64,
+    /// y (m).
+    pub y: f64,
+    /// θ (rad).
+    pub theta: f64,
+}
+
+impl From<&Pose2> for JsonPose {
+    fn from(p: &Pose2) -> Self {
+        let (x, y, theta) = xy_theta(p);
+        Self { x, y, theta }
+    }
+}
+
+/// Per-robot lines of the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct RobotReport {
+    /// Name.
+    pub name: String,
+    /// True start pose in the world frame (the pose of the robot's odometry and map frame).
+    pub start_pose_world: JsonPose,
+    /// True final pose in the world frame.
+    pub final_pose_world: JsonPose,
+    /// Final odometry pose in the robot's odometry frame.
+    pub final_pose_odometry: JsonPose,
+    /// Distance travelled (m).
+    pub distance_m: f64,
+    /// Contacts with walls or robots.
+    pub collisions: u32,
+    /// Scans taken.
+    pub scans: u64,
+}
+
+/// The world's lines of the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct WorldReport {
+    /// The image it was read from.
+    pub image: String,
+    /// Metres per pixel.
+    pub resolution: f64,
+    /// Pixels.
+    pub width: usize,
+    /// Pixels.
+    pub height: usize,
+}
+
+/// `report.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    /// Scenario name.
+    pub scenario: String,
+    /// Scenario file.
+    pub scenario_file: String,
+    /// Seed used.
+    pub seed: u64,
+    /// Time step (s).
+    pub dt: f64,
+    /// Steps simulated.
+    pub steps: u64,
+    /// Simulated seconds.
+    pub sim_seconds: f64,
+    /// Wall-clock seconds of the simulation loop.
+    pub wall_seconds: f64,
+    /// sim_seconds / wall_seconds.
+    pub realtime_factor: f64,
+    /// The world.
+    pub world: WorldReport,
+    /// The robots.
+    pub robots: Vec<RobotReport>,
+}
+
+/// Runs `scenario` to its end and writes its outputs; returns the report.
+pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
+    if let Some(seed) = opts.seed {
+        scenario.seed = seed;
+    }
+    if let Some(d) = opts.duration {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(Error::bad_input(
+                "--duration",
+                format!("must be a positive number of seconds, found {d}"),
+            ));
+        }
+        scenario.duration = Some(d);
+    }
+    let world = builtin::load_world(&scenario)?;
+    let mut sim = Simulation::new(&scenario, &world)?;
+    let (end, stop_when_scripts_end) = match scenario.duration {
+        Some(d) => (d, false),
+        None => {
+            let end = scenario.script_end();
+            if end <= 0.0 {
+                return Err(Error::bad_input(
+                    &scenario.path,
+                    "duration: no robot has a script, so the run needs a `duration` (or --duration)",
+                ));
+            }
+            (end, true)
+        }
+    };
+    let total_steps = (end / scenario.dt).round().max(1.0) as u64;
+
+    let staged = StagedDir::new(&opts.out)?;
+    let out = |name: &str| -> Result<(PathBuf, BufWriter<std::fs::File>)> {
+        let p = staged.path(name)?;
+        let f = std::fs::File::create(&p).map_err(|e| Error::output(&p, e))?;
+        Ok((p, BufWriter::with_capacity(1 << 20, f)))
+    };
+    let (traj_path, mut traj) = out("trajectories.csv")?;
+    let (scan_path, mut scans) = out("scans.log")?;
+    let io_err = |p: &PathBuf| {
+        let p = p.clone();
+        move |e: std::io::Error| Error::output(&p, e)
+    };
+    writeln!(
+        traj,
+        "time,robot,true_x,true_y,true_theta,odom_x,odom_y,odom_theta"
+    )
+    .map_err(io_err(&traj_path))?;
+    let names: Vec<String> = scenario.robots.iter().map(|r| r.name.clone()).collect();
+    let lidars: Vec<LogLidar> = scenario
+        .robots
+        .iter()
+        .map(|r| {
+            let (first_bearing, increment) = r.lidar.beam_angles();
+            LogLidar {
+                robot: r.name.clone(),
+                beams: r.lidar.beams,
+                first_bearing,
+                increment,
+                max_range: r.lidar.max_range,
+            }
+        })
+        .collect();
+    scan_log::write_header(&mut scans, &lidars).map_err(io_err(&scan_path))?;
+
+    let bar = progress_bar(opts.progress, total_steps);
+    let mut scan_counts = vec![0u64; names.len()];
+    let started = Instant::now();
+    write_truth_rows(&mut traj, &sim).map_err(io_err(&traj_path))?;
+    for step in 0..total_steps {
+        for reading in sim.step() {
+            scan_counts[reading.robot] += 1;
+            scan_log::write_scan(&mut scans, &names[reading.robot], &reading)
+                .map_err(io_err(&scan_path))?;
+        }
+        write_truth_rows(&mut traj, &sim).map_err(io_err(&traj_path))?;
+        if step % 64 == 0 {
+            bar.set_position(step);
+        }
+        if stop_when_scripts_end && sim.scripts_finished() {
+            break;
+        }
+    }
+    let wall_seconds = started.elapsed().as_secs_f64();
+    bar.finish_and_clear();
+    traj.flush().map_err(io_err(&traj_path))?;
+    scans.flush().map_err(io_err(&scan_path))?;
+
+    world.to_map().save(&staged.path("truth.yaml")?, None)?;
+    let sim_seconds = sim.time();
+    let report = Report {
+        scenario: scenario.name.clone(),
+        scenario_file: scenario.path.display().to_string(),
+        seed: scenario.seed,
+        dt: scenario.dt,
+        steps: (sim_seconds / scenario.dt).round() as u64,
+        sim_seconds,
+        wall_seconds,
+        realtime_factor: sim_seconds / wall_seconds.max(1e-9),
+        world: WorldReport {
+            image: scenario.world.image.display().to_string(),
+            resolution: world.geometry().resolution(),
+            width: world.geometry().width(),
+            height: world.geometry().height(),
+        },
+        robots: (0..sim.robot_count())
+            .map(|i| {
+                let t = sim.truth(i);
+                RobotReport {
+                    name: t.name,
+                    start_pose_world: JsonPose::from(&sim.robot_spec(i).start),
+                    final_pose_world: JsonPose::from(&t.pose),
+                    final_pose_odometry: JsonPose::from(&t.odometry),
+                    distance_m: t.distance,
+                    collisions: t.collisions,
+                    scans: scan_counts[i],
+                }
+            })
+            .collect(),
+    };
+    let json = serde_json::to_string_pretty(&report).expect("report serialises");
+    let report_path = staged.path("report.json")?;
+    std::fs::write(&report_path, json + "\n").map_err(|e| Error::output(&report_path, e))?;
+    staged.commit()?;
+    Ok(report)
+}
+
+fn write_truth_rows(out: &mut impl Write, sim: &Simulation) -> std::io::Result<()> {
+    for i in 0..sim.robot_count() {
+        let t = sim.truth(i);
+        let (x, y, th) = xy_theta(&t.pose);
+        let (ox, oy, oth) = xy_theta(&t.odometry);
+        writeln!(
+            out,
+            "{:.4},{},{x:.6},{y:.6},{th:.6},{ox:.6},{oy:.6},{oth:.6}",
+            sim.time(),
+            t.name
+        )?;
+    }
+    Ok(())
+}
+
+fn progress_bar(visible: bool, steps: u64) -> indicatif::ProgressBar {
+    if !visible {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::with_draw_target(
+        Some(steps),
+        indicatif::ProgressDrawTarget::stderr(),
+    );
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} simulating [{bar:40}] {percent:>3}% {pos}/{len} steps, eta {eta}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    bar
+}

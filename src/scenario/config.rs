@@ -1,0 +1,602 @@
+//! The scenario file format and its validation.
+
+use crate::error::{Error, Result};
+use crate::pose::{Pose2, pose, position};
+use crate::world::World;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// Where the world comes from.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldSpec {
+    /// The raster image (PNG or PGM), relative to the scenario file.
+    pub image: PathBuf,
+    /// Metres per pixel.
+    pub resolution: f64,
+    /// World-frame position (m) of the image's bottom-left corner.
+    #[serde(default)]
+    pub origin: [f64; 2],
+}
+
+/// Speed and acceleration limits of a differential-drive base.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DriveLimits {
+    /// Largest forward or backward speed (m/s).
+    pub v_max: f64,
+    /// Largest turn rate (rad/s).
+    pub w_max: f64,
+    /// Largest linear acceleration (m/s²).
+    pub a_max: f64,
+    /// Largest angular acceleration (rad/s²).
+    pub alpha_max: f64,
+}
+
+impl Default for DriveLimits {
+    /// A Pioneer-class base: 0.5 m/s, 90 °/s.
+    fn default() -> Self {
+        Self {
+            v_max: 0.5,
+            w_max: std::f64::consts::FRAC_PI_2,
+            a_max: 1.0,
+            alpha_max: 3.0,
+        }
+    }
+}
+
+/// A planar laser range finder.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LidarSpec {
+    /// Number of beams per scan.
+    pub beams: usize,
+    /// Field of view (degrees in the file, radians once loaded), centred on the heading.
+    #[serde(rename = "fov_deg")]
+    pub fov: f64,
+    /// Largest measurable range (m); beyond it a beam reports no return.
+    pub max_range: f64,
+    /// Standard deviation of the Gaussian range noise (m).
+    pub noise_sigma: f64,
+    /// Scans per second.
+    pub rate_hz: f64,
+}
+
+impl Default for LidarSpec {
+    /// Stage's `sicklaser` (the laser of the seed's simulated Pioneers): 180 beams over 180°,
+    /// 8 m, 10 Hz; with 1 cm range noise.
+    fn default() -> Self {
+        Self {
+            beams: 180,
+            fov: 180.0,
+            max_range: 8.0,
+            noise_sigma: 0.01,
+            rate_hz: 10.0,
+        }
+    }
+}
+
+impl LidarSpec {
+    /// Bearing of the first beam and the angle between beams (radians). A full circle has no
+    /// duplicate beam at +π; a partial fan has beams at both of its edges.
+    pub fn beam_angles(&self) -> (f64, f64) {
+        let full = (self.fov - std::f64::consts::TAU).abs() < 1e-9;
+        let increment = if full || self.beams == 1 {
+            self.fov / self.beams as f64
+        } else {
+            self.fov / (self.beams - 1) as f64
+        };
+        let first = if self.beams == 1 {
+            0.0
+        } else {
+            -self.fov / 2.0
+        };
+        (first, increment)
+    }
+}
+
+/// The four α of the odometry motion model (Thrun, Burgard & Fox, *Probabilistic Robotics*,
+/// table 5.6): the variance of each noisy motion component is a sum of squared motions times α.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OdometryNoise {
+    /// Rotation noise from rotation.
+    pub alpha1: f64,
+    /// Rotation noise from translation.
+    pub alpha2: f64,
+    /// Translation noise from translation.
+    pub alpha3: f64,
+    /// Translation noise from rotation.
+    pub alpha4: f64,
+}
+
+impl Default for OdometryNoise {
+    fn default() -> Self {
+        Self {
+            alpha1: 0.02,
+            alpha2: 0.005,
+            alpha3: 0.02,
+            alpha4: 0.005,
+        }
+    }
+}
+
+/// One step of a teleop script.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ScriptStep {
+    /// Drive at (v, ω) for a duration, as a person holding keys.
+    Velocity {
+        /// Forward speed (m/s).
+        v: f64,
+        /// Turn rate (rad/s).
+        w: f64,
+        /// Seconds.
+        duration: f64,
+    },
+    /// Drive to a world point with the waypoint controller.
+    Goto {
+        /// Target x (m).
+        x: f64,
+        /// Target y (m).
+        y: f64,
+        /// Arrival distance (m).
+        tolerance: f64,
+        /// Give up after this many seconds (an unreachable point must not stall the run).
+        timeout: f64,
+    },
+}
+
+/// A robot of the scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotSpec {
+    /// Unique name.
+    pub name: String,
+    /// Start pose in the world frame.
+    pub start: Pose2,
+    /// Radius of the disc body (m).
+    pub radius: f64,
+    /// Drive limits.
+    pub limits: DriveLimits,
+    /// The laser.
+    pub lidar: LidarSpec,
+    /// Odometry noise.
+    pub odometry: OdometryNoise,
+    /// The teleop script; empty means the robot stays where it is.
+    pub script: Vec<ScriptStep>,
+}
+
+/// A validated scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    /// The file it was read from.
+    pub path: PathBuf,
+    /// Scenario name (the `name` key, or the file's stem).
+    pub name: String,
+    /// The world.
+    pub world: WorldSpec,
+    /// Simulation time step (s).
+    pub dt: f64,
+    /// Simulated seconds; `None` runs until every script has ended.
+    pub duration: Option<f64>,
+    /// Seed of every random source.
+    pub seed: u64,
+    /// The robots.
+    pub robots: Vec<RobotSpec>,
+    /// True for a scenario compiled into the binary (its world is drawn in code).
+    pub builtin: bool,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScenarioFile {
+    name: Option<String>,
+    world: WorldSpec,
+    #[serde(default = "default_dt")]
+    dt: f64,
+    duration: Option<f64>,
+    #[serde(default)]
+    seed: u64,
+    #[serde(default)]
+    robots: Vec<RobotFile>,
+}
+
+fn default_dt() -> f64 {
+    0.1
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StartFile {
+    x: f64,
+    y: f64,
+    #[serde(default)]
+    theta_deg: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RobotFile {
+    name: String,
+    start: StartFile,
+    #[serde(default = "default_radius")]
+    radius: f64,
+    #[serde(default)]
+    limits: DriveLimits,
+    #[serde(default)]
+    lidar: LidarSpec,
+    #[serde(default)]
+    odometry: OdometryNoise,
+    #[serde(default)]
+    script: Vec<StepFile>,
+}
+
+fn default_radius() -> f64 {
+    0.18
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StepFile {
+    v: Option<f64>,
+    w: Option<f64>,
+    duration: Option<f64>,
+    goto: Option<[f64; 2]>,
+    tolerance: Option<f64>,
+    timeout: Option<f64>,
+}
+
+/// Largest allowed simulated duration, so that a typo cannot start a run of years.
+const MAX_DURATION: f64 = 24.0 * 3600.0;
+
+struct Checker<'a> {
+    path: &'a Path,
+}
+
+impl Checker<'_> {
+    fn fail(&self, field: &str, message: impl std::fmt::Display) -> Error {
+        Error::bad_input(self.path, format!("{field}: {message}"))
+    }
+    fn finite(&self, field: &str, v: f64) -> Result<f64> {
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(self.fail(field, format!("must be a finite number, found {v}")))
+        }
+    }
+    fn positive(&self, field: &str, v: f64) -> Result<f64> {
+        self.finite(field, v)?;
+        if v > 0.0 {
+            Ok(v)
+        } else {
+            Err(self.fail(field, format!("must be positive, found {v}")))
+        }
+    }
+    fn non_negative(&self, field: &str, v: f64) -> Result<f64> {
+        self.finite(field, v)?;
+        if v >= 0.0 {
+            Ok(v)
+        } else {
+            Err(self.fail(field, format!("must not be negative, found {v}")))
+        }
+    }
+}
+
+impl Scenario {
+    /// Reads and validates a scenario file (the world image is not opened here).
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| Error::bad_input(path, format!("cannot read scenario: {e}")))?;
+        Self::parse(path, &text)
+    }
+
+    /// Parses and validates scenario text; `path` names the file in errors and anchors relative paths.
+    pub fn parse(path: &Path, text: &str) -> Result<Self> {
+        let file: ScenarioFile = toml::from_str(text)
+            .map_err(|e| Error::bad_input(path, format!("invalid scenario: {e}")))?;
+        let c = Checker { path };
+        c.positive("world.resolution", file.world.resolution)?;
+        c.finite("world.origin[0]", file.world.origin[0])?;
+        c.finite("world.origin[1]", file.world.origin[1])?;
+        let dt = c.positive("dt", file.dt)?;
+        if dt > 1.0 {
+            return Err(c.fail("dt", format!("must be at most 1 s, found {dt}")));
+        }
+        let duration = match file.duration {
+            Some(d) => {
+                c.positive("duration", d)?;
+                if d > MAX_DURATION {
+                    return Err(c.fail(
+                        "duration",
+                        format!("must be at most {MAX_DURATION} s, found {d}"),
+                    ));
+                }
+                Some(d)
+            }
+            None => None,
+        };
+        let base = path.parent().unwrap_or(Path::new("."));
+        let mut world = file.world;
+        world.image = base.join(&world.image);
+        let mut robots = Vec::with_capacity(file.robots.len());
+        for (i, r) in file.robots.into_iter().enumerate() {
+            let robot = Self::robot(&c, i, r)?;
+            if robot.lidar.rate_hz * dt > 1.0 + 1e-9 {
+                return Err(c.fail(
+                    &format!("robots[{i}].lidar.rate_hz"),
+                    format!(
+                        "{} Hz is faster than the simulation step (dt = {dt} s)",
+                        robot.lidar.rate_hz
+                    ),
+                ));
+            }
+            robots.push(robot);
+        }
+        if robots.is_empty() {
+            return Err(c.fail("robots", "a scenario needs at least one robot ([[robots]])"));
+        }
+        for (i, r) in robots.iter().enumerate() {
+            if let Some(j) = robots[..i].iter().position(|o| o.name == r.name) {
+                return Err(c.fail(
+                    &format!("robots[{i}].name"),
+                    format!("`{}` is already the name of robots[{j}]", r.name),
+                ));
+            }
+        }
+        let name = file.name.unwrap_or_else(|| {
+            path.file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        });
+        Ok(Self {
+            path: path.to_path_buf(),
+            name,
+            world,
+            dt,
+            duration,
+            seed: file.seed,
+            robots,
+            builtin: false,
+        })
+    }
+
+    fn robot(c: &Checker, i: usize, r: RobotFile) -> Result<RobotSpec> {
+        let f = |field: &str| format!("robots[{i}].{field}");
+        if r.name.trim().is_empty() || r.name.contains(['/', '\\']) || r.name.starts_with('.') {
+            return Err(c.fail(
+                &f("name"),
+                format!(
+                    "`{}` cannot name a robot (it names its output folder)",
+                    r.name
+                ),
+            ));
+        }
+        let x = c.finite(&f("start.x"), r.start.x)?;
+        let y = c.finite(&f("start.y"), r.start.y)?;
+        let theta = c
+            .finite(&f("start.theta_deg"), r.start.theta_deg)?
+            .to_radians();
+        let radius = c.positive(&f("radius"), r.radius)?;
+        let l = r.limits;
+        c.positive(&f("limits.v_max"), l.v_max)?;
+        c.positive(&f("limits.w_max"), l.w_max)?;
+        c.positive(&f("limits.a_max"), l.a_max)?;
+        c.positive(&f("limits.alpha_max"), l.alpha_max)?;
+        let mut lidar = r.lidar;
+        if lidar.beams == 0 || lidar.beams > 100_000 {
+            return Err(c.fail(
+                &f("lidar.beams"),
+                format!("must be between 1 and 100000, found {}", lidar.beams),
+            ));
+        }
+        c.positive(&f("lidar.fov_deg"), lidar.fov)?;
+        if lidar.fov > 360.0 {
+            return Err(c.fail(
+                &f("lidar.fov_deg"),
+                format!("must be at most 360, found {}", lidar.fov),
+            ));
+        }
+        lidar.fov = lidar.fov.to_radians();
+        c.positive(&f("lidar.max_range"), lidar.max_range)?;
+        c.non_negative(&f("lidar.noise_sigma"), lidar.noise_sigma)?;
+        c.positive(&f("lidar.rate_hz"), lidar.rate_hz)?;
+        let o = r.odometry;
+        for (name, a) in [
+            ("alpha1", o.alpha1),
+            ("alpha2", o.alpha2),
+            ("alpha3", o.alpha3),
+            ("alpha4", o.alpha4),
+        ] {
+            c.non_negative(&f(&format!("odometry.{name}")), a)?;
+        }
+        let mut script = Vec::with_capacity(r.script.len());
+        for (k, s) in r.script.into_iter().enumerate() {
+            let sf = |field: &str| f(&format!("script[{k}].{field}"));
+            let step = match (s.goto, s.v, s.w, s.duration) {
+                (Some([gx, gy]), None, None, None) => {
+                    let tolerance = c.positive(&sf("tolerance"), s.tolerance.unwrap_or(0.05))?;
+                    let timeout = c.positive(&sf("timeout"), s.timeout.unwrap_or(120.0))?;
+                    ScriptStep::Goto {
+                        x: c.finite(&sf("goto[0]"), gx)?,
+                        y: c.finite(&sf("goto[1]"), gy)?,
+                        tolerance,
+                        timeout,
+                    }
+                }
+                (None, v, w, Some(d)) if s.tolerance.is_none() && s.timeout.is_none() => {
+                    ScriptStep::Velocity {
+                        v: c.finite(&sf("v"), v.unwrap_or(0.0))?,
+                        w: c.finite(&sf("w"), w.unwrap_or(0.0))?,
+                        duration: c.positive(&sf("duration"), d)?,
+                    }
+                }
+                _ => {
+                    return Err(c.fail(
+                        &f(&format!("script[{k}]")),
+                        "a step is either {v, w, duration} or {goto = [x, y], tolerance, timeout}",
+                    ));
+                }
+            };
+            script.push(step);
+        }
+        Ok(RobotSpec {
+            name: r.name,
+            start: pose(x, y, theta),
+            radius,
+            limits: l,
+            lidar,
+            odometry: o,
+            script,
+        })
+    }
+
+    /// Checks that every robot starts inside the world, clear of walls and of every other robot.
+    pub fn check_placement(&self, world: &World) -> Result<()> {
+        for (i, r) in self.robots.iter().enumerate() {
+            let p = position(&r.start);
+            let field = format!("robots[{i}].start");
+            if !world.contains_disc(&p, r.radius) {
+                return Err(Error::bad_input(
+                    &self.path,
+                    format!(
+                        "{field}: robot `{}` at ({}, {}) is outside the world",
+                        r.name, p.x, p.y
+                    ),
+                ));
+            }
+            if world.disc_hits_wall(&p, r.radius) {
+                return Err(Error::bad_input(
+                    &self.path,
+                    format!(
+                        "{field}: robot `{}` at ({}, {}) with radius {} m overlaps a wall",
+                        r.name, p.x, p.y, r.radius
+                    ),
+                ));
+            }
+            for (j, o) in self.robots[..i].iter().enumerate() {
+                if (position(&o.start) - p).norm() < o.radius + r.radius {
+                    return Err(Error::bad_input(
+                        &self.path,
+                        format!(
+                            "{field}: robot `{}` overlaps robots[{j}] (`{}`)",
+                            r.name, o.name
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Simulated seconds of the run: `duration` if given, else the end of the longest script
+    /// (waypoint steps count with their timeout, the controller ends them earlier when it arrives).
+    pub fn script_end(&self) -> f64 {
+        self.robots
+            .iter()
+            .map(|r| {
+                r.script
+                    .iter()
+                    .map(|s| match s {
+                        ScriptStep::Velocity { duration, .. } => *duration,
+                        ScriptStep::Goto { timeout, .. } => *timeout,
+                    })
+                    .sum::<f64>()
+            })
+            .fold(0.0, f64::max)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MINIMAL: &str = r#"
+world = { image = "w.png", resolution = 0.05 }
+[[robots]]
+name = "a"
+start = { x = 1.0, y = 1.0, theta_deg = 90 }
+script = [ { v = 0.5, duration = 2.0 }, { goto = [2.0, 2.0] } ]
+"#;
+
+    #[test]
+    fn minimal_scenario_gets_defaults() {
+        let s = Scenario::parse(Path::new("dir/s.toml"), MINIMAL).unwrap();
+        assert_eq!(s.name, "s");
+        assert_eq!(s.dt, 0.1);
+        assert_eq!(s.world.image, Path::new("dir/w.png"));
+        let r = &s.robots[0];
+        assert!((r.start.rotation.angle() - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        assert_eq!(r.lidar.beams, 180);
+        assert_eq!(r.script.len(), 2);
+        assert!(matches!(r.script[1], ScriptStep::Goto { tolerance, .. } if tolerance == 0.05));
+    }
+
+    #[test]
+    fn bad_values_name_their_field() {
+        let cases = [
+            ("dt = nan\n", "dt"),
+            ("dt = -0.1\n", "dt"),
+            ("duration = inf\n", "duration"),
+            ("bogus = 1\n", "bogus"),
+        ];
+        for (prefix, field) in cases {
+            let text = format!("{prefix}{MINIMAL}");
+            let err = Scenario::parse(Path::new("s.toml"), &text)
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains(field) && err.starts_with("s.toml"), "{err}");
+        }
+        let replace = [
+            ("x = 1.0", "x = nan", "robots[0].start.x"),
+            (
+                "duration = 2.0",
+                "duration = 0.0",
+                "robots[0].script[0].duration",
+            ),
+            (
+                "{ goto = [2.0, 2.0] }",
+                "{ goto = [2.0, 2.0], v = 1.0 }",
+                "robots[0].script[1]",
+            ),
+            ("resolution = 0.05", "resolution = 0", "world.resolution"),
+            ("theta_deg = 90", "theta_deg = 90, z = 3", "z"),
+        ];
+        for (from, to, field) in replace {
+            let text = MINIMAL.replace(from, to);
+            let err = Scenario::parse(Path::new("s.toml"), &text)
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains(field), "{to}: {err}");
+        }
+        let twice = format!("{MINIMAL}[[robots]]\nname = \"a\"\nstart = {{ x = 3.0, y = 1.0 }}\n");
+        let err = Scenario::parse(Path::new("s.toml"), &twice)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("robots[1].name"), "{err}");
+        let lidar = MINIMAL.replace("script", "lidar = { rate_hz = 0 }\nscript");
+        let err = Scenario::parse(Path::new("s.toml"), &lidar)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("robots[0].lidar.rate_hz"), "{err}");
+    }
+
+    #[test]
+    fn beam_angles_cover_the_field_of_view() {
+        let full = LidarSpec {
+            beams: 4,
+            fov: std::f64::consts::TAU,
+            ..LidarSpec::default()
+        };
+        let (a0, inc) = full.beam_angles();
+        assert!(
+            (a0 + std::f64::consts::PI).abs() < 1e-12
+                && (inc - std::f64::consts::FRAC_PI_2).abs() < 1e-12
+        );
+        let fan = LidarSpec {
+            beams: 181,
+            fov: std::f64::consts::PI,
+            ..LidarSpec::default()
+        };
+        let (a0, inc) = fan.beam_angles();
+        assert!((a0 + 180.0 * inc - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+    }
+}

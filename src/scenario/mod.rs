@@ -1,0 +1,10 @@
+//! Scenarios: a TOML file naming the world, the time step, the seed and the robots with their
+//! sensors and teleop scripts. Parsing rejects unknown keys; validation rejects every value that
+//! makes no sense (NaN, infinity, non-positive rates, robots inside walls) with the field's name.
+
+pub mod builtin;
+mod config;
+
+pub use config::{
+    DriveLimits, LidarSpec, OdometryNoise, RobotSpec, Scenario, ScriptStep, WorldSpec,
+};

@@ -1,0 +1,209 @@
+//! The simulation loop: teleop commands → drive limits → physics → odometry and lidar.
+
+use super::drive::{DiffDrive, Teleop};
+use super::lidar::{Body, Lidar};
+use super::odometry::Odometry;
+use super::physics::Physics;
+use crate::error::Result;
+use crate::pose::{Pose2, position};
+use crate::scenario::{RobotSpec, Scenario};
+use crate::world::{RayCaster, World};
+
+/// What a robot's sensors report at a scan time: all a robot ever learns about the world.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScanReading {
+    /// Index of the robot.
+    pub robot: usize,
+    /// Simulated time (s).
+    pub time: f64,
+    /// Odometry pose, in the robot's odometry frame.
+    pub odometry: Pose2,
+    /// Ranges (m), one per beam; `f32::INFINITY` where there was no return.
+    pub ranges: Vec<f32>,
+}
+
+struct SimRobot {
+    spec: RobotSpec,
+    drive: DiffDrive,
+    teleop: Teleop,
+    override_command: Option<(f64, f64)>,
+    odometry: Odometry,
+    lidar: Lidar,
+    next_scan: f64,
+    truth: Pose2,
+    distance: f64,
+    collisions: u32,
+    touching: bool,
+}
+
+/// Per-robot facts of the truth, for the report and the scorer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotTruth {
+    /// Name.
+    pub name: String,
+    /// True pose now.
+    pub pose: Pose2,
+    /// Odometry pose now (in the odometry frame).
+    pub odometry: Pose2,
+    /// Distance travelled (m).
+    pub distance: f64,
+    /// Number of times the robot came into contact with a wall or another robot.
+    pub collisions: u32,
+}
+
+/// A running simulation.
+pub struct Simulation {
+    dt: f64,
+    time: f64,
+    steps: u64,
+    caster: RayCaster,
+    physics: Physics,
+    robots: Vec<SimRobot>,
+}
+
+impl Simulation {
+    /// Builds the simulation of `scenario` in `world`, with the scenario's seed. The placement of
+    /// robots is checked first.
+    pub fn new(scenario: &Scenario, world: &World) -> Result<Self> {
+        scenario.check_placement(world)?;
+        let starts: Vec<(Pose2, f64)> = scenario
+            .robots
+            .iter()
+            .map(|r| (r.start, r.radius))
+            .collect();
+        let robots = scenario
+            .robots
+            .iter()
+            .enumerate()
+            .map(|(i, r)| SimRobot {
+                spec: r.clone(),
+                drive: DiffDrive::new(r.limits),
+                teleop: Teleop::new(r.script.clone(), r.limits),
+                override_command: None,
+                odometry: Odometry::new(r.odometry, r.start, scenario.seed, i),
+                lidar: Lidar::new(r.lidar, scenario.seed, i),
+                next_scan: 0.0,
+                truth: r.start,
+                distance: 0.0,
+                collisions: 0,
+                touching: false,
+            })
+            .collect();
+        Ok(Self {
+            dt: scenario.dt,
+            time: 0.0,
+            steps: 0,
+            caster: RayCaster::new(world),
+            physics: Physics::new(world, scenario.dt, &starts),
+            robots,
+        })
+    }
+
+    /// Simulated time (s).
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// The time step (s).
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Number of robots.
+    pub fn robot_count(&self) -> usize {
+        self.robots.len()
+    }
+
+    /// The specification of robot `i`.
+    pub fn robot_spec(&self, i: usize) -> &RobotSpec {
+        &self.robots[i].spec
+    }
+
+    /// True once every robot's script has ended.
+    pub fn scripts_finished(&self) -> bool {
+        self.robots.iter().all(|r| r.teleop.finished())
+    }
+
+    /// Replaces robot `i`'s script command by (v, ω) until cleared with `None` (keyboard teleop).
+    pub fn set_override(&mut self, i: usize, command: Option<(f64, f64)>) {
+        self.robots[i].override_command = command;
+    }
+
+    /// The truth about robot `i`. Only the scorer, the report and the viewer may ask.
+    pub fn truth(&self, i: usize) -> RobotTruth {
+        let r = &self.robots[i];
+        RobotTruth {
+            name: r.spec.name.clone(),
+            pose: r.truth,
+            odometry: r.odometry.pose(),
+            distance: r.distance,
+            collisions: r.collisions,
+        }
+    }
+
+    /// Takes the scans due now, then advances the world by one step. The scans are returned in
+    /// robot order.
+    pub fn step(&mut self) -> Vec<ScanReading> {
+        let readings = self.sense();
+        for (i, r) in self.robots.iter_mut().enumerate() {
+            let (cv, cw) = match r.override_command {
+                Some(c) => c,
+                None => r.teleop.command(&r.truth, self.dt),
+            };
+            let (v, w) = r.drive.update(cv, cw, self.dt);
+            self.physics.set_velocity(i, v, w);
+        }
+        self.physics.step();
+        self.steps += 1;
+        self.time = self.steps as f64 * self.dt;
+        for (i, r) in self.robots.iter_mut().enumerate() {
+            let new_pose = self.physics.pose(i);
+            r.distance += (position(&new_pose) - position(&r.truth)).norm();
+            r.truth = new_pose;
+            r.odometry.update(&new_pose);
+            let touching = self.physics.touching(i);
+            if touching && !r.touching {
+                r.collisions += 1;
+            }
+            r.touching = touching;
+        }
+        readings
+    }
+
+    fn sense(&mut self) -> Vec<ScanReading> {
+        let bodies: Vec<Body> = self
+            .robots
+            .iter()
+            .map(|r| Body {
+                center: position(&r.truth),
+                radius: r.spec.radius,
+            })
+            .collect();
+        let mut readings = Vec::new();
+        let mut others = Vec::with_capacity(bodies.len());
+        // Half a step of slack keeps the scan schedule exact despite rounding of the clock.
+        let now = self.time + 0.5 * self.dt;
+        for (i, r) in self.robots.iter_mut().enumerate() {
+            if r.next_scan > now {
+                continue;
+            }
+            r.next_scan += 1.0 / r.spec.lidar.rate_hz;
+            others.clear();
+            others.extend(
+                bodies
+                    .iter()
+                    .enumerate()
+                    .filter(|&(j, _)| j != i)
+                    .map(|(_, b)| *b),
+            );
+            let ranges = r.lidar.scan(&self.caster, &r.truth, &others);
+            readings.push(ScanReading {
+                robot: i,
+                time: self.time,
+                odometry: r.odometry.pose(),
+                ranges,
+            });
+        }
+        readings
+    }
+}

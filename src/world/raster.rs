@@ -1,0 +1,174 @@
+//! The world: a raster of walls in the world frame (dark pixels are walls), as Stage's floorplan.
+
+use crate::error::{Error, Result};
+use crate::grid::map_server::{GrayImage, decode_gray_image, read_gray_image};
+use crate::grid::{GridGeometry, MapServerMap, map_server};
+use crate::pose::pose;
+use nalgebra::Point2;
+use std::path::Path;
+
+/// Pixels darker than this (channel average) are walls.
+pub const WALL_LEVEL: u8 = 128;
+
+/// A raster world: which cells are walls. Row 0 is the bottom row; the origin is the world-frame
+/// position of the bottom-left corner, with no rotation.
+#[derive(Debug, Clone)]
+pub struct World {
+    geometry: GridGeometry,
+    walls: Vec<bool>,
+}
+
+impl World {
+    /// A world from a wall mask (row-major, row 0 at the bottom).
+    pub fn from_walls(geometry: GridGeometry, walls: Vec<bool>) -> Self {
+        assert_eq!(walls.len(), geometry.len(), "one flag per cell");
+        assert!(geometry.is_axis_aligned(), "worlds are axis-aligned");
+        Self { geometry, walls }
+    }
+
+    /// Loads a PNG/PGM image with `resolution` metres per pixel and bottom-left corner at `origin`.
+    pub fn load(image: &Path, resolution: f64, origin: [f64; 2]) -> Result<Self> {
+        Self::from_image(image, read_gray_image(image)?, resolution, origin)
+    }
+
+    /// A world from image bytes; `image` names them in errors.
+    pub fn decode(image: &Path, bytes: &[u8], resolution: f64, origin: [f64; 2]) -> Result<Self> {
+        Self::from_image(image, decode_gray_image(image, bytes)?, resolution, origin)
+    }
+
+    fn from_image(image: &Path, img: GrayImage, resolution: f64, origin: [f64; 2]) -> Result<Self> {
+        let geometry = GridGeometry::new(
+            resolution,
+            pose(origin[0], origin[1], 0.0),
+            img.width,
+            img.height,
+        )
+        .ok_or_else(|| {
+            Error::bad_input(
+                image,
+                format!("invalid resolution {resolution} or origin {origin:?}"),
+            )
+        })?;
+        let mut walls = vec![false; geometry.len()];
+        for row in 0..img.height {
+            let image_row = img.height - 1 - row;
+            for col in 0..img.width {
+                walls[row * img.width + col] = img.value[image_row * img.width + col] < WALL_LEVEL;
+            }
+        }
+        if !walls.iter().any(|&w| w) {
+            return Err(Error::bad_input(
+                image,
+                "the world image has no wall (no dark pixel)",
+            ));
+        }
+        Ok(Self { geometry, walls })
+    }
+
+    /// The raster's geometry.
+    pub fn geometry(&self) -> &GridGeometry {
+        &self.geometry
+    }
+
+    /// Wall flag per cell (row 0 at the bottom).
+    pub fn walls(&self) -> &[bool] {
+        &self.walls
+    }
+
+    /// True when cell (column, row) is a wall.
+    pub fn is_wall(&self, col: usize, row: usize) -> bool {
+        self.walls[self.geometry.index(col, row)]
+    }
+
+    /// True when the disc of `radius` around `center` lies entirely inside the raster.
+    pub fn contains_disc(&self, center: &Point2<f64>, radius: f64) -> bool {
+        let (w, h) = self.geometry.extent();
+        let o = self.geometry.origin().translation;
+        center.x - radius >= o.x
+            && center.y - radius >= o.y
+            && center.x + radius <= o.x + w
+            && center.y + radius <= o.y + h
+    }
+
+    /// True when the disc of `radius` around `center` overlaps a wall cell.
+    pub fn disc_hits_wall(&self, center: &Point2<f64>, radius: f64) -> bool {
+        let res = self.geometry.resolution();
+        let (cx, cy) = self.geometry.to_cell_coords(center);
+        let r = radius / res;
+        let (w, h) = (self.geometry.width() as i64, self.geometry.height() as i64);
+        let c0 = ((cx - r).floor() as i64).max(0);
+        let c1 = ((cx + r).floor() as i64).min(w - 1);
+        let r0 = ((cy - r).floor() as i64).max(0);
+        let r1 = ((cy + r).floor() as i64).min(h - 1);
+        for row in r0..=r1 {
+            for col in c0..=c1 {
+                if !self.walls[(row * w + col) as usize] {
+                    continue;
+                }
+                // Distance from the disc centre to the cell's square.
+                let dx = (col as f64 - cx).max(0.0).max(cx - (col + 1) as f64);
+                let dy = (row as f64 - cy).max(0.0).max(cy - (row + 1) as f64);
+                if dx * dx + dy * dy < r * r {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
+    /// The world as a trinary map_server map in the world frame: walls occupied, the rest free.
+    pub fn to_map(&self) -> MapServerMap {
+        let cells = self
+            .walls
+            .iter()
+            .map(|&w| {
+                if w {
+                    map_server::OCCUPIED
+                } else {
+                    map_server::FREE
+                }
+            })
+            .collect();
+        MapServerMap::trinary(self.geometry.clone(), cells)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn boxed(n: usize) -> World {
+        let g = GridGeometry::new(0.1, pose(0.0, 0.0, 0.0), n, n).unwrap();
+        let walls = (0..n * n)
+            .map(|i| i % n == 0 || i / n == 0 || i % n == n - 1 || i / n == n - 1)
+            .collect();
+        World::from_walls(g, walls)
+    }
+
+    #[test]
+    fn disc_overlap_is_exact_at_the_wall_face() {
+        let w = boxed(20);
+        // The left wall occupies x ∈ [0, 0.1).
+        assert!(!w.disc_hits_wall(&Point2::new(0.31, 1.0), 0.2));
+        assert!(w.disc_hits_wall(&Point2::new(0.29, 1.0), 0.2));
+        assert!(w.contains_disc(&Point2::new(1.0, 1.0), 0.5));
+        assert!(!w.contains_disc(&Point2::new(1.9, 1.0), 0.2));
+    }
+
+    #[test]
+    fn truth_map_marks_walls_occupied() {
+        let w = boxed(5);
+        let m = w.to_map();
+        assert_eq!(
+            m.cells
+                .iter()
+                .filter(|&&v| v == map_server::OCCUPIED)
+                .count(),
+            16
+        );
+        assert_eq!(
+            m.cells.iter().filter(|&&v| v == map_server::FREE).count(),
+            9
+        );
+    }
+}

@@ -1,0 +1,502 @@
+//! The ray walker: distance from a point along a direction to the first wall cell of the world.
+//!
+//! Exact on the raster (it returns the distance at which the ray enters the first wall cell, as a
+//! cell-by-cell walk would) but it skips empty space: every free cell stores how far one may jump
+//! from anywhere inside it without reaching a wall, taken from the Euclidean distance transform
+//! (a cell whose centre is `d` cells from the nearest wall centre lets a ray jump `d − √2` cells,
+//! since two unit squares with centres `d` apart are at least `d − √2` apart), in quarter cells.
+//! Near walls, where the jump would be shorter than half a cell, it steps to the next cell
+//! boundary as Amanatides & Woo ("A fast voxel traversal algorithm for ray tracing", 1987). This is
+//! the empty-space skipping of distance-field ray marching (as in rangelibc's "ray marching")
+//! made exact by the boundary steps.
+//!
+//! The codes live on the raster padded with a ring of exit cells that the distance transform
+//! counts as walls: no jump can leave the padded raster, so a step needs no bounds test.
+//!
+//! [`RayCaster::cast_many`] advances several rays in lock-step, so that the processor overlaps the
+//! memory latency of one ray's step with the others': a single ray's walk is a chain of dependent
+//! loads, and that latency, not arithmetic, is what bounds it.
+
+use super::World;
+use crate::grid::distance::squared_distance_transform;
+
+/// Cell code: a wall.
+const WALL: u8 = 0;
+/// Cell code: the ring of cells just outside the raster, where rays leave.
+const EXIT: u8 = 1;
+/// Cell code: free, but a wall is too near to jump; step to the next cell boundary.
+const WALK: u8 = 2;
+/// Jumps are stored in units of this many cells.
+const JUMP_UNIT: f64 = 0.25;
+/// Rays advanced together by [`RayCaster::cast_many`].
+const LANES: usize = 8;
+
+/// A ray to cast: origin (m), unit direction, and the largest distance of interest (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RayQuery {
+    /// Origin x (m, world frame).
+    pub x: f64,
+    /// Origin y (m, world frame).
+    pub y: f64,
+    /// Unit direction x.
+    pub dx: f64,
+    /// Unit direction y.
+    pub dy: f64,
+    /// Largest distance of interest (m).
+    pub max_range: f64,
+}
+
+/// A world prepared for fast ray casting.
+#[derive(Debug, Clone)]
+pub struct RayCaster {
+    /// Raster size in cells (without the exit ring).
+    width: i64,
+    height: i64,
+    /// Row length of `codes` (width + 2).
+    stride: i64,
+    resolution: f64,
+    inv_resolution: f64,
+    origin: (f64, f64),
+    /// Per cell of the padded raster: `WALL`, `EXIT`, `WALK`, or `k > WALK` = free, and a jump of
+    /// `(k − WALK)·JUMP_UNIT` cells is safe.
+    codes: Vec<u8>,
+    /// Jump length in cells per code (0 for `WALL` and `WALK`).
+    jumps: [f64; 256],
+}
+
+/// The state of one ray being walked, in cell units.
+#[derive(Debug, Clone, Copy, Default)]
+struct Walk {
+    px: f64,
+    py: f64,
+    dx: f64,
+    dy: f64,
+    inv_dx: f64,
+    inv_dy: f64,
+    off_x: f64,
+    off_y: f64,
+    t: f64,
+    t_max: f64,
+    cx: i64,
+    cy: i64,
+    step_x: i64,
+    step_y: i64,
+}
+
+/// What one step of a walk found.
+enum Step {
+    Going,
+    Hit(f64),
+    Miss,
+}
+
+impl RayCaster {
+    /// Prepares `world` (computes its distance transform).
+    pub fn new(world: &World) -> Self {
+        let g = world.geometry();
+        let (w, h) = (g.width(), g.height());
+        let (pw, ph) = (w + 2, h + 2);
+        let mut blocked = vec![true; pw * ph];
+        for row in 0..h {
+            for col in 0..w {
+                blocked[(row + 1) * pw + col + 1] = world.is_wall(col, row);
+            }
+        }
+        let sq = squared_distance_transform(pw, ph, &blocked);
+        let codes = (0..pw * ph)
+            .map(|i| {
+                let (col, row) = (i % pw, i / pw);
+                if col == 0 || row == 0 || col == pw - 1 || row == ph - 1 {
+                    return EXIT;
+                }
+                if blocked[i] {
+                    return WALL;
+                }
+                let units =
+                    ((sq[i].sqrt() as f64 - std::f64::consts::SQRT_2 - 1e-6) / JUMP_UNIT).floor();
+                if units * JUMP_UNIT >= 0.5 {
+                    units.min(f64::from(255 - WALK)) as u8 + WALK
+                } else {
+                    WALK
+                }
+            })
+            .collect();
+        let mut jumps = [0.0; 256];
+        for (k, j) in jumps.iter_mut().enumerate().skip(WALK as usize + 1) {
+            *j = (k - WALK as usize) as f64 * JUMP_UNIT;
+        }
+        let o = g.origin().translation;
+        Self {
+            width: w as i64,
+            height: h as i64,
+            stride: pw as i64,
+            resolution: g.resolution(),
+            inv_resolution: 1.0 / g.resolution(),
+            origin: (o.x, o.y),
+            codes,
+            jumps,
+        }
+    }
+
+    /// Distance (m) from world point (x, y) along the unit direction (dx, dy) to the first wall,
+    /// or `None` when there is none within `max_range` (m). A ray starting inside a wall returns 0.
+    /// Outside the raster there are no walls.
+    pub fn cast(&self, x: f64, y: f64, dx: f64, dy: f64, max_range: f64) -> Option<f64> {
+        let mut walk = self.start(&RayQuery {
+            x,
+            y,
+            dx,
+            dy,
+            max_range,
+        })?;
+        loop {
+            match self.step(&mut walk) {
+                Step::Going => {}
+                Step::Hit(d) => return Some(d),
+                Step::Miss => return None,
+            }
+        }
+    }
+
+    /// Casts every ray of `rays` into `out` (same answers as [`RayCaster::cast`]), several at a time.
+    pub fn cast_many(&self, rays: &[RayQuery], out: &mut [Option<f64>]) {
+        assert_eq!(rays.len(), out.len(), "one answer per ray");
+        let mut lanes = [Walk::default(); LANES];
+        let mut owner = [usize::MAX; LANES];
+        let mut next = 0;
+        let mut active = 0;
+        for k in 0..LANES {
+            if let Some((w, i)) = self.next_walk(rays, out, &mut next) {
+                (lanes[k], owner[k]) = (w, i);
+                active += 1;
+            }
+        }
+        while active > 0 {
+            for k in 0..LANES {
+                if owner[k] == usize::MAX {
+                    continue;
+                }
+                out[owner[k]] = match self.step(&mut lanes[k]) {
+                    Step::Going => continue,
+                    Step::Hit(d) => Some(d),
+                    Step::Miss => None,
+                };
+                match self.next_walk(rays, out, &mut next) {
+                    Some((w, i)) => (lanes[k], owner[k]) = (w, i),
+                    None => {
+                        owner[k] = usize::MAX;
+                        active -= 1;
+                    }
+                }
+            }
+        }
+    }
+
+    /// The next ray from `rays[*next..]` that enters the raster within range, with its index; rays
+    /// that do not are answered in `out` on the way.
+    fn next_walk(
+        &self,
+        rays: &[RayQuery],
+        out: &mut [Option<f64>],
+        next: &mut usize,
+    ) -> Option<(Walk, usize)> {
+        while *next < rays.len() {
+            let i = *next;
+            *next += 1;
+            match self.start(&rays[i]) {
+                Some(w) => return Some((w, i)),
+                None => out[i] = None,
+            }
+        }
+        None
+    }
+
+    /// The walk of a ray, placed at its entry into the raster; `None` if it never enters it within range.
+    #[inline]
+    fn start(&self, q: &RayQuery) -> Option<Walk> {
+        let (dx, dy) = (q.dx, q.dy);
+        if !(dx.is_finite() && dy.is_finite() && q.x.is_finite() && q.y.is_finite()) {
+            return None;
+        }
+        let px = (q.x - self.origin.0) * self.inv_resolution;
+        let py = (q.y - self.origin.1) * self.inv_resolution;
+        let t_max = q.max_range * self.inv_resolution;
+        let t = entry_distance(px, py, dx, dy, self.width as f64, self.height as f64)?;
+        // t_max may be NaN (a NaN range): such a ray sees nothing.
+        if t > t_max || t_max.is_nan() {
+            return None;
+        }
+        // Walks run in padded coordinates: the raster's cell (0, 0) is padded cell (1, 1).
+        let (px, py) = (px + 1.0, py + 1.0);
+        // A zero component reaches its next boundary only at a parameter of ~1e300.
+        let inv_dx = 1.0 / if dx != 0.0 { dx } else { 1e-300 };
+        let inv_dy = 1.0 / if dy != 0.0 { dy } else { 1e-300 };
+        Some(Walk {
+            px,
+            py,
+            dx,
+            dy,
+            inv_dx,
+            inv_dy,
+            // The boundary crossed next is at cell index + offset (1 moving up, 0 moving down).
+            off_x: f64::from(u8::from(dx >= 0.0)),
+            off_y: f64::from(u8::from(dy >= 0.0)),
+            t,
+            t_max,
+            cx: ((px + t * dx) as i64).clamp(1, self.width),
+            cy: ((py + t * dy) as i64).clamp(1, self.height),
+            step_x: if dx >= 0.0 { 1 } else { -1 },
+            step_y: if dy >= 0.0 { 1 } else { -1 },
+        })
+    }
+
+    /// One step: a jump where the cell allows it, else a step to the next cell boundary.
+    #[inline(always)]
+    fn step(&self, w: &mut Walk) -> Step {
+        let code = self.codes[(w.cy * self.stride + w.cx) as usize];
+        if code < WALK {
+            return if code == WALL {
+                Step::Hit(w.t * self.resolution)
+            } else {
+                Step::Miss
+            };
+        }
+        if code > WALK {
+            let t = w.t + self.jumps[code as usize];
+            if t > w.t_max {
+                return Step::Miss;
+            }
+            w.t = t;
+            // Jumps never reach a wall or the exit ring, so this stays inside the padded raster.
+            w.cx = (w.px + t * w.dx) as i64;
+            w.cy = (w.py + t * w.dy) as i64;
+        } else {
+            // To the next boundary, and into the neighbour across it (explicitly: a position
+            // nudged past the boundary could round back when the ray runs almost along it).
+            let tx = (w.cx as f64 + w.off_x - w.px) * w.inv_dx;
+            let ty = (w.cy as f64 + w.off_y - w.py) * w.inv_dy;
+            let x_first = tx < ty;
+            let t = if x_first { tx } else { ty };
+            if t > w.t_max {
+                return Step::Miss;
+            }
+            w.t = w.t.max(t);
+            w.cx += if x_first { w.step_x } else { 0 };
+            w.cy += if x_first { 0 } else { w.step_y };
+        }
+        Step::Going
+    }
+
+    /// The same answer as [`RayCaster::cast`], by walking every cell (Amanatides & Woo). The
+    /// reference that the fast walker is tested and benchmarked against.
+    pub fn cast_cell_by_cell(
+        &self,
+        x: f64,
+        y: f64,
+        dx: f64,
+        dy: f64,
+        max_range: f64,
+    ) -> Option<f64> {
+        let px = (x - self.origin.0) * self.inv_resolution;
+        let py = (y - self.origin.1) * self.inv_resolution;
+        let t_max = max_range * self.inv_resolution;
+        let mut t = entry_distance(px, py, dx, dy, self.width as f64, self.height as f64)?;
+        let (step_x, step_y) = (if dx > 0.0 { 1 } else { -1 }, if dy > 0.0 { 1 } else { -1 });
+        let mut cx = ((px + t * dx).floor() as i64).clamp(0, self.width - 1);
+        let mut cy = ((py + t * dy).floor() as i64).clamp(0, self.height - 1);
+        let t_delta_x = if dx != 0.0 {
+            (1.0 / dx).abs()
+        } else {
+            f64::INFINITY
+        };
+        let t_delta_y = if dy != 0.0 {
+            (1.0 / dy).abs()
+        } else {
+            f64::INFINITY
+        };
+        let mut t_next_x = if dx != 0.0 {
+            ((cx + i64::from(dx > 0.0)) as f64 - px) / dx
+        } else {
+            f64::INFINITY
+        };
+        let mut t_next_y = if dy != 0.0 {
+            ((cy + i64::from(dy > 0.0)) as f64 - py) / dy
+        } else {
+            f64::INFINITY
+        };
+        loop {
+            if t > t_max {
+                return None;
+            }
+            if self.codes[((cy + 1) * self.stride + cx + 1) as usize] == WALL {
+                return Some(t * self.resolution);
+            }
+            if t_next_x < t_next_y {
+                t = t_next_x;
+                t_next_x += t_delta_x;
+                cx += step_x;
+            } else {
+                t = t_next_y;
+                t_next_y += t_delta_y;
+                cy += step_y;
+            }
+            if cx < 0 || cy < 0 || cx >= self.width || cy >= self.height {
+                return None;
+            }
+        }
+    }
+}
+
+/// Parameter (in cells) at which the ray enters the box [0, w] × [0, h]; 0 when it starts inside.
+#[inline]
+fn entry_distance(px: f64, py: f64, dx: f64, dy: f64, w: f64, h: f64) -> Option<f64> {
+    if px >= 0.0 && py >= 0.0 && px < w && py < h {
+        return Some(0.0);
+    }
+    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+    for (p, d, size) in [(px, dx, w), (py, dy, h)] {
+        if d == 0.0 {
+            if p < 0.0 || p >= size {
+                return None;
+            }
+        } else {
+            let (a, b) = ((0.0 - p) / d, (size - p) / d);
+            t0 = t0.max(a.min(b));
+            t1 = t1.min(a.max(b));
+        }
+    }
+    (t0 < t1).then_some(t0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::GridGeometry;
+    use crate::pose::pose;
+    use rand::{RngExt, SeedableRng};
+
+    /// The same hit (to rounding) or the same miss.
+    fn assert_same(a: Option<f64>, b: Option<f64>) {
+        match (a, b) {
+            (Some(x), Some(y)) => assert!((x - y).abs() < 1e-9, "{x} vs {y}"),
+            (None, None) => {}
+            other => panic!("{other:?}"),
+        }
+    }
+
+    fn random_world(seed: u64, n: usize) -> World {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let g = GridGeometry::new(0.05, pose(-1.0, 2.0, 0.0), n, n).unwrap();
+        let mut walls = vec![false; n * n];
+        for _ in 0..30 {
+            let (x, y) = (rng.random_range(0..n), rng.random_range(0..n));
+            let (w, h) = (rng.random_range(1..12), rng.random_range(1..12));
+            for r in y..(y + h).min(n) {
+                for c in x..(x + w).min(n) {
+                    walls[r * n + c] = true;
+                }
+            }
+        }
+        World::from_walls(g, walls)
+    }
+
+    #[test]
+    fn beam_to_a_known_wall_returns_the_geometric_distance() {
+        // A wall column at x ∈ [2.0, 2.05): a ray from (0.525, 1.0) towards +x hits it at 1.475 m.
+        let n = 60;
+        let g = GridGeometry::new(0.05, pose(0.0, 0.0, 0.0), n, n).unwrap();
+        let walls = (0..n * n).map(|i| i % n == 40).collect();
+        let caster = RayCaster::new(&World::from_walls(g, walls));
+        let d = caster.cast(0.525, 1.0, 1.0, 0.0, 10.0).unwrap();
+        assert!((d - 1.475).abs() < 1e-9, "{d}");
+        // At 60°, the geometric distance is 1.475 / cos 60°.
+        let a = 60f64.to_radians();
+        let d = caster.cast(0.525, 0.2, a.cos(), a.sin(), 10.0).unwrap();
+        assert!((d - 1.475 / a.cos()).abs() < 0.05, "{d}");
+        assert_eq!(caster.cast(0.525, 1.0, 1.0, 0.0, 1.4), None);
+        assert_eq!(caster.cast(0.525, 1.0, -1.0, 0.0, 10.0), None);
+    }
+
+    #[test]
+    fn skipping_walker_agrees_with_cell_by_cell_walk() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(99);
+        for seed in 0..8 {
+            let world = random_world(seed, 120);
+            let caster = RayCaster::new(&world);
+            for _ in 0..5000 {
+                // Origins also outside the raster, to exercise the entry clip.
+                let x = rng.random_range(-2.0..6.0);
+                let y = rng.random_range(1.0..9.0);
+                let a: f64 = rng.random_range(-3.2..3.2);
+                let range = rng.random_range(0.1..12.0);
+                let fast = caster.cast(x, y, a.cos(), a.sin(), range);
+                let slow = caster.cast_cell_by_cell(x, y, a.cos(), a.sin(), range);
+                assert_same(fast, slow);
+            }
+        }
+    }
+
+    #[test]
+    fn batched_casts_equal_single_casts() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let world = random_world(11, 150);
+        let caster = RayCaster::new(&world);
+        for n in [0, 1, 3, 8, 9, 100, 1000] {
+            let rays: Vec<RayQuery> = (0..n)
+                .map(|_| {
+                    let a: f64 = rng.random_range(-3.2..3.2);
+                    RayQuery {
+                        x: rng.random_range(-3.0..8.0),
+                        y: rng.random_range(0.0..11.0),
+                        dx: a.cos(),
+                        dy: a.sin(),
+                        max_range: rng.random_range(0.0..10.0),
+                    }
+                })
+                .collect();
+            let mut out = vec![Some(-1.0); n];
+            caster.cast_many(&rays, &mut out);
+            for (q, got) in rays.iter().zip(&out) {
+                assert_eq!(*got, caster.cast(q.x, q.y, q.dx, q.dy, q.max_range));
+            }
+        }
+    }
+
+    /// Regression: a ray starting on a cell boundary and running almost along it (direction
+    /// component ~1e-16) once looped for ever, its nudged position rounding back into the same cell.
+    #[test]
+    fn rays_starting_on_a_boundary_and_running_along_it_terminate() {
+        let world = random_world(4, 100);
+        let caster = RayCaster::new(&world);
+        for k in 0..100 {
+            let (x, y) = (-1.0 + 0.05 * k as f64, 2.0 + 0.05 * (k % 50) as f64);
+            for (dx, dy) in [
+                (-1.8e-16, 1.0),
+                (1.8e-16, -1.0),
+                (1.0, -1e-17),
+                (-1.0, 3e-17),
+                (-0.0, -1.0),
+            ] {
+                assert_same(
+                    caster.cast(x, y, dx, dy, 9.0),
+                    caster.cast_cell_by_cell(x, y, dx, dy, 9.0),
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn axis_aligned_rays_work() {
+        let world = random_world(3, 80);
+        let caster = RayCaster::new(&world);
+        for (dx, dy) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)] {
+            for k in 0..50 {
+                let (x, y) = (-0.9 + 0.077 * k as f64, 2.1 + 0.071 * k as f64);
+                assert_same(
+                    caster.cast(x, y, dx, dy, 9.0),
+                    caster.cast_cell_by_cell(x, y, dx, dy, 9.0),
+                );
+            }
+        }
+    }
+}

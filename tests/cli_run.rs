@@ -1,0 +1,245 @@
+//! `mrmap run` end to end: outputs, determinism, and a clear error (exit code 2, nothing written)
+//! for every kind of bad input.
+
+mod testenv;
+
+use testenv::{TestEnv, box_world_png};
+
+/// A 6 × 4 m world (0.02 m/pixel: 300 × 200 pixels) with a box at x ∈ [3, 3.4] m, y ∈ [2.4, 3.2] m.
+fn setup(env: &TestEnv) {
+    env.write("w.png", box_world_png(300, 200, &[(150, 40, 170, 80)]));
+}
+
+const GOOD: &str = r#"
+seed = 5
+duration = 3.0
+world = { image = "w.png", resolution = 0.02 }
+
+[[robots]]
+name = "a"
+start = { x = 1.0, y = 1.0, theta_deg = 0 }
+script = [ { v = 0.3, w = 0.2, duration = 2.0 }, { goto = [2.0, 2.0] } ]
+
+[[robots]]
+name = "b"
+start = { x = 2.0, y = 1.0, theta_deg = 90 }
+"#;
+
+#[test]
+fn run_writes_every_output_and_a_report() {
+    let env = TestEnv::new();
+    setup(&env);
+    env.write("s.toml", GOOD);
+    let out = env.run(&["run", "s.toml", "--out", "res", "-q"]);
+    assert_eq!(out.code, 0, "{}", out.stderr);
+    assert!(out.stdout.contains("real time"), "{}", out.stdout);
+    let res = env.path().join("res");
+    for f in [
+        "truth.yaml",
+        "truth.pgm",
+        "trajectories.csv",
+        "scans.log",
+        "report.json",
+    ] {
+        assert!(res.join(f).is_file(), "{f} missing");
+    }
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(res.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["scenario"], "s");
+    assert_eq!(report["seed"], 5);
+    assert!((report["sim_seconds"].as_f64().unwrap() - 3.0).abs() < 1e-9);
+    assert!(report["realtime_factor"].as_f64().unwrap() > 1.0);
+    let robots = report["robots"].as_array().unwrap();
+    assert_eq!(robots.len(), 2);
+    assert_eq!(robots[1]["name"], "b");
+    assert!(
+        (robots[1]["start_pose_world"]["theta"].as_f64().unwrap() - std::f64::consts::FRAC_PI_2)
+            .abs()
+            < 1e-12
+    );
+    assert!(robots[0]["distance_m"].as_f64().unwrap() > 0.4);
+    assert_eq!(robots[1]["distance_m"].as_f64().unwrap(), 0.0);
+    // 3 s at dt 0.1: 31 rows per robot (t = 0 included), 30 scans per robot.
+    let rows = std::fs::read_to_string(res.join("trajectories.csv"))
+        .unwrap()
+        .lines()
+        .count();
+    assert_eq!(rows, 1 + 2 * 31);
+    let log = mrmap::io::scan_log::read(&res.join("scans.log")).unwrap();
+    assert_eq!(log.scans.len(), 60);
+    let truth = mrmap::grid::MapServerMap::load(&res.join("truth.yaml")).unwrap();
+    assert_eq!(
+        (truth.geometry.width(), truth.geometry.height()),
+        (300, 200)
+    );
+}
+
+#[test]
+fn same_scenario_and_seed_give_byte_identical_outputs() {
+    let env = TestEnv::new();
+    setup(&env);
+    env.write("s.toml", GOOD);
+    for dir in ["one", "two"] {
+        assert_eq!(env.run(&["run", "s.toml", "--out", dir, "-q"]).code, 0);
+    }
+    assert_eq!(
+        env.run(&["run", "s.toml", "--out", "three", "-q", "--seed", "6"])
+            .code,
+        0
+    );
+    for f in ["truth.yaml", "truth.pgm", "trajectories.csv", "scans.log"] {
+        let read = |d: &str| std::fs::read(env.path().join(d).join(f)).unwrap();
+        assert_eq!(
+            read("one"),
+            read("two"),
+            "{f} differs between identical runs"
+        );
+        if f == "scans.log" || f == "trajectories.csv" {
+            assert_ne!(
+                read("one"),
+                read("three"),
+                "{f} does not depend on the seed"
+            );
+        }
+    }
+}
+
+#[test]
+fn built_in_scenario_runs_by_name() {
+    let env = TestEnv::new();
+    let out = env.run(&["run", "arena1-two", "--out", "a", "--duration", "1", "-q"]);
+    assert_eq!(out.code, 0, "{}", out.stderr);
+    assert!(env.path().join("a/report.json").is_file());
+}
+
+/// A file to write beside the scenario: name and bytes.
+type ExtraFile<'a> = Option<(&'a str, &'a [u8])>;
+
+/// Each bad input: (what to write as the scenario, extra files, text the error must contain).
+#[test]
+fn bad_input_gets_a_clear_error_exit_code_2_and_no_output() {
+    let cases: Vec<(String, ExtraFile, &str)> = vec![
+        (GOOD.replace("w.png", "missing.png"), None, "missing.png"),
+        (
+            GOOD.replace("w.png", "junk.png"),
+            Some(("junk.png", b"not an image at all")),
+            "junk.png",
+        ),
+        (
+            GOOD.replace("resolution = 0.02", "resolution = 0"),
+            None,
+            "world.resolution",
+        ),
+        (
+            GOOD.replace("resolution = 0.02", "resolution = -0.02"),
+            None,
+            "world.resolution",
+        ),
+        (
+            GOOD.replace("x = 1.0, y = 1.0", "x = 3.2, y = 2.8"),
+            None,
+            "robots[0].start: robot `a` at (3.2, 2.8) with radius 0.18 m overlaps a wall",
+        ),
+        (
+            GOOD.replace("x = 1.0, y = 1.0", "x = 8.0, y = 1.0"),
+            None,
+            "robots[0].start: robot `a` at (8, 1) is outside the world",
+        ),
+        (
+            GOOD.replace("x = 2.0, y = 1.0", "x = 1.2, y = 1.0"),
+            None,
+            "robots[1].start: robot `b` overlaps robots[0]",
+        ),
+        (
+            GOOD.replace("x = 1.0, y = 1.0", "x = nan, y = 1.0"),
+            None,
+            "robots[0].start.x",
+        ),
+        (
+            GOOD.replace("duration = 3.0", "duration = inf"),
+            None,
+            "duration",
+        ),
+        (
+            GOOD.replace("seed = 5", "seed = 5\nspeed = 2"),
+            None,
+            "unknown field `speed`",
+        ),
+        (
+            GOOD.replace("{ goto = [2.0, 2.0] }", "{ goto = [2.0] }"),
+            None,
+            "goto",
+        ),
+        (
+            GOOD.replace("{ goto = [2.0, 2.0] }", "{ v = 1.0 }"),
+            None,
+            "robots[0].script[1]",
+        ),
+        (
+            GOOD.replace("w = 0.2, duration = 2.0", "w = 0.2, duration = -2.0"),
+            None,
+            "robots[0].script[0].duration",
+        ),
+        (
+            GOOD.replace("name = \"b\"", "name = \"a\""),
+            None,
+            "robots[1].name",
+        ),
+        ("this is [not toml".to_string(), None, "invalid scenario"),
+    ];
+    for (scenario, extra, expect) in cases {
+        let env = TestEnv::new();
+        setup(&env);
+        if let Some((name, bytes)) = extra {
+            env.write(name, bytes);
+        }
+        env.write("s.toml", &scenario);
+        let out = env.run(&["run", "s.toml", "--out", "res", "-q"]);
+        assert_eq!(
+            out.code, 2,
+            "expected exit 2 for `{expect}`: {}",
+            out.stderr
+        );
+        assert!(
+            out.stderr.contains(expect),
+            "expected `{expect}` in: {}",
+            out.stderr
+        );
+        assert!(
+            out.stderr.contains("s.toml") || out.stderr.contains(".png"),
+            "error names no file: {}",
+            out.stderr
+        );
+        assert!(!out.stderr.contains("panicked"), "{}", out.stderr);
+        let left: Vec<_> = std::fs::read_dir(env.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert!(
+            !env.path().join("res").exists(),
+            "output written for `{expect}`: {left:?}"
+        );
+        assert!(
+            left.iter().all(|n| !n.to_string_lossy().starts_with('.')),
+            "staging left behind: {left:?}"
+        );
+    }
+}
+
+#[test]
+fn bad_flags_and_missing_files_exit_with_code_2() {
+    let env = TestEnv::new();
+    let out = env.run(&["run", "nowhere.toml", "--out", "res"]);
+    assert_eq!(out.code, 2);
+    assert!(
+        out.stderr.contains("nowhere.toml") && out.stderr.contains("no such scenario"),
+        "{}",
+        out.stderr
+    );
+    let out = env.run(&["run", "arena1-two", "--duration", "-3", "--out", "res"]);
+    assert_eq!(out.code, 2);
+    assert!(out.stderr.contains("--duration"), "{}", out.stderr);
+    let out = env.run(&["run", "arena1-two", "--seed", "abc"]);
+    assert_eq!(out.code, 2);
+    assert!(!env.path().join("res").exists());
+}
