@@ -84,15 +84,33 @@ pub fn write_scan(
     // Millimetres as integers: the same digits as `{:.3}`, without float formatting's cost.
     let mut line = Vec::with_capacity(reading.ranges.len() * 7 + 1);
     for r in &reading.ranges {
+        line.push(b' ');
         if r.is_finite() {
-            let mm = (f64::from(*r) * 1000.0).round() as u64;
-            line.extend_from_slice(format!(" {}.{:03}", mm / 1000, mm % 1000).as_bytes());
+            push_millimetres(&mut line, (f64::from(*r) * 1000.0).round() as u64);
         } else {
-            line.extend_from_slice(b" -");
+            line.push(b'-');
         }
     }
     line.push(b'\n');
     out.write_all(&line)
+}
+
+/// Appends `mm / 1000` with three decimals.
+fn push_millimetres(line: &mut Vec<u8>, mm: u64) {
+    let mut digits = [0u8; 20];
+    let mut n = 0;
+    let mut v = mm;
+    while n < 4 || v > 0 {
+        digits[n] = b'0' + (v % 10) as u8;
+        v /= 10;
+        n += 1;
+    }
+    for k in (0..n).rev() {
+        line.push(digits[k]);
+        if k == 3 {
+            line.push(b'.');
+        }
+    }
 }
 
 /// Reads a scan log, with an error naming the line of any malformed record.
@@ -244,6 +262,18 @@ mod tests {
         assert_eq!(log.scans.len(), 2);
         assert_eq!(log.scans[0].ranges, scans[0].ranges);
         assert!((log.scans[1].odometry.translation.x - 0.05).abs() < 1e-9);
+    }
+
+    #[test]
+    fn millimetres_print_like_three_decimals() {
+        for mm in [0u64, 7, 12, 999, 1000, 1234, 81_830, 123_456_789] {
+            let mut line = Vec::new();
+            push_millimetres(&mut line, mm);
+            assert_eq!(
+                String::from_utf8(line).unwrap(),
+                format!("{:.3}", mm as f64 / 1000.0)
+            );
+        }
     }
 
     #[test]

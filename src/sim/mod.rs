@@ -1,6 +1,7 @@
 //! The simulator: physics bodies, differential drive, teleop scripts, lidars and odometry.
 //! It owns the truth; robots receive only [`ScanReading`]s (ranges and noisy odometry).
 
+pub mod bodies;
 pub mod drive;
 pub mod lidar;
 pub mod odometry;

@@ -1,5 +1,6 @@
 //! The simulation loop: teleop commands → drive limits → physics → odometry and lidar.
 
+use super::bodies::BodyIndex;
 use super::drive::{DiffDrive, Teleop};
 use super::lidar::{Body, Lidar};
 use super::odometry::Odometry;
@@ -179,8 +180,16 @@ impl Simulation {
                 radius: r.spec.radius,
             })
             .collect();
+        let reach = self
+            .robots
+            .iter()
+            .map(|r| r.spec.lidar.max_range)
+            .fold(0.0, f64::max);
+        let widest = bodies.iter().map(|b| b.radius).fold(0.0, f64::max);
+        let index = BodyIndex::new(&bodies, reach + widest);
         let mut readings = Vec::new();
-        let mut others = Vec::with_capacity(bodies.len());
+        let mut near = Vec::new();
+        let mut others = Vec::new();
         // Half a step of slack keeps the scan schedule exact despite rounding of the clock.
         let now = self.time + 0.5 * self.dt;
         for (i, r) in self.robots.iter_mut().enumerate() {
@@ -188,14 +197,9 @@ impl Simulation {
                 continue;
             }
             r.next_scan += 1.0 / r.spec.lidar.rate_hz;
+            index.near(&bodies, i, r.spec.lidar.max_range, &mut near);
             others.clear();
-            others.extend(
-                bodies
-                    .iter()
-                    .enumerate()
-                    .filter(|&(j, _)| j != i)
-                    .map(|(_, b)| *b),
-            );
+            others.extend(near.iter().map(|&j| bodies[j]));
             let ranges = r.lidar.scan(&self.caster, &r.truth, &others);
             readings.push(ScanReading {
                 robot: i,

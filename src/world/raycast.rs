@@ -267,9 +267,17 @@ impl RayCaster {
                 return Step::Miss;
             }
             w.t = t;
-            // Jumps never reach a wall or the exit ring, so this stays inside the padded raster.
-            w.cx = (w.px + t * w.dx) as i64;
-            w.cy = (w.py + t * w.dy) as i64;
+            let (x, y) = (w.px + t * w.dx, w.py + t * w.dy);
+            debug_assert!(
+                x >= 0.0 && y >= 0.0 && x < self.stride as f64 && y < (self.height + 2) as f64
+            );
+            // SAFETY: a jump never reaches a wall or the exit ring (the distance transform counts the
+            // ring as walls), so x and y are finite and inside the padded raster, whose size fits i64.
+            // This is the hottest line of the simulator; the checked cast costs a third of a step.
+            unsafe {
+                w.cx = x.to_int_unchecked::<i64>();
+                w.cy = y.to_int_unchecked::<i64>();
+            }
         } else {
             // To the next boundary, and into the neighbour across it (explicitly: a position
             // nudged past the boundary could round back when the ray runs almost along it).
