@@ -8,9 +8,11 @@
 pub mod error;
 pub mod grid;
 pub mod io;
+pub mod merge;
 pub mod pose;
 pub mod run;
 pub mod scenario;
+pub mod score;
 pub mod sim;
 pub mod world;
 

@@ -5,6 +5,7 @@ pub mod distance;
 pub mod geometry;
 pub mod map_server;
 pub mod occupancy;
+pub mod resample;
 
 pub use geometry::GridGeometry;
 pub use map_server::{MapMode, MapServerMap};
