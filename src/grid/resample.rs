@@ -24,7 +24,15 @@ pub struct PlacedGrid<'a> {
     pub pose: Pose2,
 }
 
-impl PlacedGrid<'_> {
+impl<'a> PlacedGrid<'a> {
+    /// A grid whose frame is the target frame.
+    pub fn unmoved(grid: &'a OccupancyGrid) -> Self {
+        Self {
+            grid,
+            pose: Pose2::identity(),
+        }
+    }
+
     /// Looks per target cell.
     pub fn looks_per_axis(&self, target: &GridGeometry) -> usize {
         (target.resolution() / self.grid.geometry().resolution() - 1e-9)

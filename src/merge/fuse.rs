@@ -84,7 +84,6 @@ pub fn fuse(inputs: &[PlacedGrid], resolution: f64, rule: FusionRule) -> Option<
 mod tests {
     use super::*;
     use crate::grid::occupancy::log_odds;
-    use crate::pose::Pose2;
     use CellState::{Free as F, Occupied as O, Unknown as U};
 
     fn grid(res: f64, w: usize, cells: &[CellState]) -> OccupancyGrid {
@@ -96,16 +95,7 @@ mod tests {
     fn max_rule_puts_occupied_over_free_over_unknown() {
         let a = grid(1.0, 3, &[O, F, U]);
         let b = grid(1.0, 3, &[F, U, F]);
-        let placed = [
-            PlacedGrid {
-                grid: &a,
-                pose: Pose2::identity(),
-            },
-            PlacedGrid {
-                grid: &b,
-                pose: Pose2::identity(),
-            },
-        ];
+        let placed = [PlacedGrid::unmoved(&a), PlacedGrid::unmoved(&b)];
         let out = fuse(&placed, 1.0, FusionRule::Max).unwrap();
         assert_eq!(out.states(), vec![O, F, F]);
         assert_eq!(out.geometry().width(), 3);
@@ -120,16 +110,7 @@ mod tests {
             .copy_from_slice(&[log_odds(0.6), log_odds(0.6)]);
         b.log_odds_mut()
             .copy_from_slice(&[log_odds(0.6), log_odds(0.3)]);
-        let placed = [
-            PlacedGrid {
-                grid: &a,
-                pose: Pose2::identity(),
-            },
-            PlacedGrid {
-                grid: &b,
-                pose: Pose2::identity(),
-            },
-        ];
+        let placed = [PlacedGrid::unmoved(&a), PlacedGrid::unmoved(&b)];
         let out = fuse(&placed, 1.0, FusionRule::LogOdds).unwrap();
         // Two weak "occupied" readings make a confident one; a weak one and a "free" one cancel out.
         assert!((out.log_odds()[0] - 2.0 * log_odds(0.6)).abs() < 1e-6);
@@ -142,10 +123,7 @@ mod tests {
         let b = grid(1.0, 1, &[O]);
         // b's frame is 3 m to the right and turned 90°: its cell (0, 0) covers x ∈ [2, 3], y ∈ [0, 1].
         let placed = [
-            PlacedGrid {
-                grid: &a,
-                pose: Pose2::identity(),
-            },
+            PlacedGrid::unmoved(&a),
             PlacedGrid {
                 grid: &b,
                 pose: pose(3.0, 0.0, std::f64::consts::FRAC_PI_2),
@@ -162,10 +140,7 @@ mod tests {
         let n = 8;
         let cells: Vec<CellState> = (0..n * n).map(|i| if i % n == 3 { O } else { F }).collect();
         let m = grid(0.04, n, &cells);
-        let placed = [PlacedGrid {
-            grid: &m,
-            pose: Pose2::identity(),
-        }];
+        let placed = [PlacedGrid::unmoved(&m)];
         let fine = fuse(&placed, 0.01, FusionRule::Max).unwrap();
         assert_eq!(fine.geometry().width(), 32);
         let fine_states = fine.states();
