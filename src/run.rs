@@ -131,7 +131,7 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
     };
     let total_steps = (end / scenario.dt).round().max(1.0) as u64;
 
-    let staged = StagedDir::new(&opts.out)?;
+    let staged = StagedDir::new(&opts.out, "report.json")?;
     let out = |name: &str| -> Result<(PathBuf, BufWriter<std::fs::File>)> {
         let p = staged.path(name)?;
         let f = std::fs::File::create(&p).map_err(|e| Error::output(&p, e))?;

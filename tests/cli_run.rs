@@ -242,4 +242,17 @@ fn bad_flags_and_missing_files_exit_with_code_2() {
     let out = env.run(&["run", "arena1-two", "--seed", "abc"]);
     assert_eq!(out.code, 2);
     assert!(!env.path().join("res").exists());
+    // An output directory that is not an earlier output is never replaced.
+    env.write("precious/thesis.tex", "years of work");
+    let out = env.run(&["run", "arena1-two", "--duration", "1", "--out", "precious"]);
+    assert_eq!(out.code, 2, "{}", out.stderr);
+    assert!(
+        out.stderr.contains("precious") && out.stderr.contains("not an earlier output"),
+        "{}",
+        out.stderr
+    );
+    assert!(env.path().join("precious/thesis.tex").is_file());
+    let out = env.run(&["run", "arena1-two", "--duration", "1", "--out", "."]);
+    assert_eq!(out.code, 2, "{}", out.stderr);
+    assert!(env.path().join("precious/thesis.tex").is_file());
 }

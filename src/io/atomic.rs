@@ -29,6 +29,7 @@ pub fn write_file_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
 }
 
 /// A directory being filled; it becomes `target` on `commit`, and vanishes if dropped before.
+#[derive(Debug)]
 pub struct StagedDir {
     target: PathBuf,
     staging: PathBuf,
@@ -36,8 +37,32 @@ pub struct StagedDir {
 }
 
 impl StagedDir {
-    /// Starts staging the directory `target` (which need not exist yet).
-    pub fn new(target: &Path) -> Result<Self> {
+    /// Starts staging the directory `target`. `target` may not exist yet; if it does, it must be an
+    /// empty directory or one that holds `marker` (an earlier output of the same kind), since it
+    /// will be replaced whole: a typo must not delete someone's home directory.
+    pub fn new(target: &Path, marker: &str) -> Result<Self> {
+        let named = target.file_name().is_some_and(|n| n != "." && n != "..");
+        if !named {
+            return Err(Error::bad_input(
+                target,
+                "an output directory needs a name of its own (not `.`, `..` or `/`)",
+            ));
+        }
+        if target.exists() {
+            let replaceable = target.is_dir()
+                && (target.join(marker).is_file()
+                    || std::fs::read_dir(target)
+                        .map(|mut d| d.next().is_none())
+                        .unwrap_or(false));
+            if !replaceable {
+                return Err(Error::bad_input(
+                    target,
+                    format!(
+                        "exists and is not an earlier output (no `{marker}` in it); it would be replaced, so choose another --out"
+                    ),
+                ));
+            }
+        }
         let staging = staging_name(target, "partial");
         if staging.exists() {
             std::fs::remove_dir_all(&staging).map_err(|e| Error::output(&staging, e))?;
@@ -92,7 +117,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let target = dir.path().join("out");
         {
-            let staged = StagedDir::new(&target).unwrap();
+            let staged = StagedDir::new(&target, "done").unwrap();
             std::fs::write(staged.path("a/b.txt").unwrap(), "x").unwrap();
             assert!(!target.exists());
         }
@@ -104,9 +129,21 @@ mod tests {
         );
         std::fs::create_dir(&target).unwrap();
         std::fs::write(target.join("old.txt"), "old").unwrap();
-        let staged = StagedDir::new(&target).unwrap();
+        assert!(
+            StagedDir::new(&target, "done").is_err(),
+            "a foreign directory is not replaced"
+        );
+        std::fs::write(target.join("done"), "").unwrap();
+        let staged = StagedDir::new(&target, "done").unwrap();
         std::fs::write(staged.path("new.txt").unwrap(), "new").unwrap();
         staged.commit().unwrap();
         assert!(target.join("new.txt").exists() && !target.join("old.txt").exists());
+        for bad in [".", "..", "/"] {
+            assert!(
+                StagedDir::new(Path::new(bad), "done")
+                    .unwrap_err()
+                    .is_bad_input()
+            );
+        }
     }
 }
