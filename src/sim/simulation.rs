@@ -172,6 +172,11 @@ impl Simulation {
     }
 
     fn sense(&mut self) -> Vec<ScanReading> {
+        // Half a step of slack keeps the scan schedule exact despite rounding of the clock.
+        let now = self.time + 0.5 * self.dt;
+        if self.robots.iter().all(|r| r.next_scan > now) {
+            return Vec::new();
+        }
         let bodies: Vec<Body> = self
             .robots
             .iter()
@@ -190,8 +195,6 @@ impl Simulation {
         let mut readings = Vec::new();
         let mut near = Vec::new();
         let mut others = Vec::new();
-        // Half a step of slack keeps the scan schedule exact despite rounding of the clock.
-        let now = self.time + 0.5 * self.dt;
         for (i, r) in self.robots.iter_mut().enumerate() {
             if r.next_scan > now {
                 continue;

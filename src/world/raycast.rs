@@ -273,7 +273,8 @@ impl RayCaster {
             );
             // SAFETY: a jump never reaches a wall or the exit ring (the distance transform counts the
             // ring as walls), so x and y are finite and inside the padded raster, whose size fits i64.
-            // This is the hottest line of the simulator; the checked cast costs a third of a step.
+            // The hottest line of the simulator: the checked casts cost ~10 % of the walker's
+            // instructions (callgrind, classroom-three).
             unsafe {
                 w.cx = x.to_int_unchecked::<i64>();
                 w.cy = y.to_int_unchecked::<i64>();
