@@ -32,4 +32,27 @@ pub enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Grid SLAM on a recorded log (an mrmap scan log or a CARMEN log, plain or .gz).
+    Slam {
+        /// The log.
+        log: PathBuf,
+        /// Output directory (map.yaml + image, trajectory.csv, slam.json); replaced on success.
+        #[arg(long, default_value = "slam-out")]
+        out: PathBuf,
+        /// Perturb the log's poses with the odometry motion model: α1,α2,α3,α4.
+        #[arg(long, value_name = "A1,A2,A3,A4")]
+        odom_noise: Option<String>,
+        /// Seed of the perturbation.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Map cell size (m).
+        #[arg(long, default_value_t = 0.05)]
+        resolution: f64,
+        /// Robot to replay from a multi-robot mrmap log (default: the first).
+        #[arg(long)]
+        robot: Option<String>,
+        /// Readings at or beyond this range are no return (m); default from the log.
+        #[arg(long)]
+        max_range: Option<f64>,
+    },
 }

@@ -14,6 +14,7 @@ pub mod run;
 pub mod scenario;
 pub mod score;
 pub mod sim;
+pub mod slam;
 pub mod world;
 
 pub use error::{Error, Result};

@@ -6,7 +6,10 @@ mod cli;
 use clap::Parser;
 use cli::{Cli, Command};
 use mrmap::run::{Report, RunOptions, run};
-use mrmap::scenario::builtin;
+use mrmap::scenario::{OdometryNoise, builtin};
+use mrmap::score::{AbsoluteError, RelativeError};
+use mrmap::slam::SlamOptions;
+use mrmap::slam::replay::{ReplayOptions, ReplayReport, replay};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -59,7 +62,90 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             print_run(&run(scenario, &opts)?, &opts.out);
             Ok(ExitCode::SUCCESS)
         }
+        Some(Command::Slam {
+            log,
+            out,
+            odom_noise,
+            seed,
+            resolution,
+            robot,
+            max_range,
+        }) => {
+            if !(resolution.is_finite() && resolution > 0.0) {
+                return Err(mrmap::Error::bad_input(
+                    "--resolution",
+                    format!("must be a positive number of metres, found {resolution}"),
+                )
+                .into());
+            }
+            if let Some(r) = max_range
+                && !(r.is_finite() && r > 0.0)
+            {
+                return Err(mrmap::Error::bad_input(
+                    "--max-range",
+                    format!("must be a positive number of metres, found {r}"),
+                )
+                .into());
+            }
+            let opts = ReplayOptions {
+                out,
+                robot,
+                odom_noise: odom_noise.as_deref().map(parse_noise).transpose()?,
+                seed,
+                slam: SlamOptions {
+                    resolution,
+                    ..SlamOptions::for_logs()
+                },
+                max_range,
+            };
+            print_slam(&replay(&log, &opts)?, &opts.out);
+            Ok(ExitCode::SUCCESS)
+        }
     }
+}
+
+fn parse_noise(text: &str) -> Result<OdometryNoise, mrmap::Error> {
+    let bad = |m: String| mrmap::Error::bad_input("--odom-noise", m);
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|f| f.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| bad(format!("`{text}`: {e}")))?;
+    match v[..] {
+        [alpha1, alpha2, alpha3, alpha4] if v.iter().all(|a| a.is_finite() && *a >= 0.0) => {
+            Ok(OdometryNoise {
+                alpha1,
+                alpha2,
+                alpha3,
+                alpha4,
+            })
+        }
+        _ => Err(bad(format!(
+            "`{text}`: expected four non-negative numbers a1,a2,a3,a4"
+        ))),
+    }
+}
+
+fn print_slam(r: &ReplayReport, out: &Path) {
+    println!(
+        "{} log {} ({}): {} scans, {:.2} ms per scan, map {}x{} at {} m",
+        r.format, r.log, r.robot, r.scans, r.ms_per_scan, r.map_width, r.map_height, r.resolution
+    );
+    let line = |what: &str, ate: &Option<AbsoluteError>, rpe: &Option<RelativeError>| {
+        println!(
+            "{what:<10} ATE {:>8} m   RPE(1 m) {:>8} m {:>7} deg",
+            ate.map_or("-".into(), |a| format!("{:.4}", a.rmse_m)),
+            rpe.map_or("-".into(), |r| format!("{:.4}", r.mean_translation_m)),
+            rpe.map_or("-".into(), |r| format!("{:.3}", r.mean_rotation_deg)),
+        );
+    };
+    println!("against the log's own poses:");
+    line("slam", &r.ate, &r.rpe_1m);
+    line("odometry", &r.odometry_ate, &r.odometry_rpe_1m);
+    println!(
+        "results in {}/ (map.yaml, map.pgm, trajectory.csv, slam.json)",
+        out.display()
+    );
 }
 
 fn print_run(report: &Report, out: &Path) {

@@ -2,11 +2,17 @@
 //! the output directory (truth map, trajectories, scan log, report).
 
 use crate::error::{Error, Result};
+use crate::grid::{MapServerMap, OccupancyGrid};
 use crate::io::atomic::StagedDir;
 use crate::io::scan_log::{self, LogLidar};
+use crate::io::trajectory_csv;
 use crate::pose::{Pose2, xy_theta};
 use crate::scenario::{Scenario, builtin};
+use crate::score::{
+    AbsoluteError, MapScore, RelativeError, absolute_error, relative_error, score_map,
+};
 use crate::sim::Simulation;
+use crate::slam::{BeamLayout, GridSlam, SlamOptions};
 use serde::Serialize;
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
@@ -60,6 +66,29 @@ pub struct RobotReport {
     pub collisions: u32,
     /// Scans taken.
     pub scans: u64,
+    /// The robot's own map (`robots/<name>/map.yaml`) against the truth, placed by the true start pose.
+    pub map: MapScore,
+    /// Its SLAM trajectory against the truth.
+    pub slam: SlamReport,
+}
+
+/// How well a robot's SLAM tracked its pose (all in the robot's map frame).
+#[derive(Debug, Clone, Serialize)]
+pub struct SlamReport {
+    /// ATE of the SLAM poses.
+    pub ate: Option<AbsoluteError>,
+    /// ATE of odometry alone, for comparison.
+    pub odometry_ate: Option<AbsoluteError>,
+    /// RPE (Kümmerle et al. 2009) over 1 m of travel.
+    pub rpe_1m: Option<RelativeError>,
+    /// Share of scans whose match was accepted.
+    pub matched_share: f64,
+    /// Map size in cells.
+    pub map_width: usize,
+    /// Map size in cells.
+    pub map_height: usize,
+    /// Map cell size (m).
+    pub map_resolution: f64,
 }
 
 /// The world's lines of the report.
@@ -94,6 +123,8 @@ pub struct Report {
     pub wall_seconds: f64,
     /// sim_seconds / wall_seconds.
     pub realtime_factor: f64,
+    /// Wall-clock seconds spent in SLAM (part of wall_seconds).
+    pub slam_seconds: f64,
     /// The world.
     pub world: WorldReport,
     /// The robots.
@@ -165,15 +196,43 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         .collect();
     scan_log::write_header(&mut scans, &lidars).map_err(io_err(&scan_path))?;
 
+    let mut slams: Vec<GridSlam> = scenario
+        .robots
+        .iter()
+        .map(|r| {
+            let (first_bearing, increment) = r.lidar.beam_angles();
+            GridSlam::new(
+                SlamOptions::from_spec(&r.slam),
+                BeamLayout {
+                    first_bearing,
+                    increment,
+                    max_range: r.lidar.max_range,
+                },
+            )
+        })
+        .collect();
+    // True and odometry poses at each scan, in the robot's map frame (its start pose).
+    let mut truth_at_scans: Vec<Vec<Pose2>> = vec![Vec::new(); names.len()];
+    let mut odometry_at_scans: Vec<Vec<Pose2>> = vec![Vec::new(); names.len()];
+    let mut slam_seconds = 0.0;
+
     let bar = progress_bar(opts.progress, total_steps);
     let mut scan_counts = vec![0u64; names.len()];
     let started = Instant::now();
     write_truth_rows(&mut traj, &sim).map_err(io_err(&traj_path))?;
     for step in 0..total_steps {
+        // Scans are taken at the start of a step: the truth they are scored against is this one.
+        let truth_now: Vec<Pose2> = (0..sim.robot_count()).map(|i| sim.truth(i).pose).collect();
         for reading in sim.step() {
-            scan_counts[reading.robot] += 1;
-            scan_log::write_scan(&mut scans, &names[reading.robot], &reading)
-                .map_err(io_err(&scan_path))?;
+            let i = reading.robot;
+            scan_counts[i] += 1;
+            scan_log::write_scan(&mut scans, &names[i], &reading).map_err(io_err(&scan_path))?;
+            let start = sim.robot_spec(i).start;
+            truth_at_scans[i].push(start.inverse() * truth_now[i]);
+            odometry_at_scans[i].push(reading.odometry);
+            let t = Instant::now();
+            slams[i].process(reading.time, &reading.odometry, &reading.ranges, None);
+            slam_seconds += t.elapsed().as_secs_f64();
         }
         write_truth_rows(&mut traj, &sim).map_err(io_err(&traj_path))?;
         if step % 64 == 0 {
@@ -188,7 +247,28 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
     traj.flush().map_err(io_err(&traj_path))?;
     scans.flush().map_err(io_err(&scan_path))?;
 
-    world.to_map().save(&staged.path("truth.yaml")?, None)?;
+    let truth = world.to_map();
+    truth.save(&staged.path("truth.yaml")?, None)?;
+    let truth_grid = truth.to_occupancy();
+    let mut robot_maps = Vec::with_capacity(slams.len());
+    for (i, slam) in slams.iter().enumerate() {
+        let dir = format!("robots/{}", names[i]);
+        std::fs::create_dir_all(staged.path(&dir)?)
+            .map_err(|e| Error::output(staged.path(&dir).unwrap_or_default(), e))?;
+        let map = match slam.map() {
+            Some(m) => m.clone(),
+            None => OccupancyGrid::new(
+                crate::grid::GridGeometry::new(slam.options().resolution, Pose2::identity(), 1, 1)
+                    .expect("a positive resolution"),
+            ),
+        };
+        MapServerMap::from_occupancy(&map).save(&staged.path(format!("{dir}/map.yaml"))?, None)?;
+        trajectory_csv::write(
+            &staged.path(format!("{dir}/trajectory.csv"))?,
+            slam.trajectory(),
+        )?;
+        robot_maps.push(map);
+    }
     let sim_seconds = sim.time();
     let report = Report {
         scenario: scenario.name.clone(),
@@ -199,6 +279,7 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         sim_seconds,
         wall_seconds,
         realtime_factor: sim_seconds / wall_seconds.max(1e-9),
+        slam_seconds,
         world: WorldReport {
             image: scenario.world.image.display().to_string(),
             resolution: world.geometry().resolution(),
@@ -216,6 +297,8 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
                     distance_m: t.distance,
                     collisions: t.collisions,
                     scans: scan_counts[i],
+                    map: score_map(&robot_maps[i], &sim.robot_spec(i).start, &truth_grid),
+                    slam: slam_report(&slams[i], &truth_at_scans[i], &odometry_at_scans[i]),
                 }
             })
             .collect(),
@@ -225,6 +308,28 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
     std::fs::write(&report_path, json + "\n").map_err(|e| Error::output(&report_path, e))?;
     staged.commit()?;
     Ok(report)
+}
+
+fn slam_report(slam: &GridSlam, truth: &[Pose2], odometry: &[Pose2]) -> SlamReport {
+    let estimate: Vec<Pose2> = slam.trajectory().iter().map(|p| p.pose).collect();
+    let matched = slam
+        .trajectory()
+        .iter()
+        .filter(|p| p.score.is_some())
+        .count();
+    let (w, h, res) = slam.map().map_or((0, 0, slam.options().resolution), |m| {
+        let g = m.geometry();
+        (g.width(), g.height(), g.resolution())
+    });
+    SlamReport {
+        ate: absolute_error(&estimate, truth),
+        odometry_ate: absolute_error(odometry, truth),
+        rpe_1m: relative_error(&estimate, truth, 1.0),
+        matched_share: matched as f64 / estimate.len().max(1) as f64,
+        map_width: w,
+        map_height: h,
+        map_resolution: res,
+    }
 }
 
 fn write_truth_rows(out: &mut impl Write, sim: &Simulation) -> std::io::Result<()> {

@@ -87,7 +87,16 @@ fn same_scenario_and_seed_give_byte_identical_outputs() {
             .code,
         0
     );
-    for f in ["truth.yaml", "truth.pgm", "trajectories.csv", "scans.log"] {
+    let robot_files = ["map.yaml", "map.pgm", "trajectory.csv"]
+        .iter()
+        .flat_map(|f| ["a", "b"].map(|r| format!("robots/{r}/{f}")));
+    let files: Vec<String> = ["truth.yaml", "truth.pgm", "trajectories.csv", "scans.log"]
+        .iter()
+        .map(|s| s.to_string())
+        .chain(robot_files)
+        .collect();
+    for f in &files {
+        let f = f.as_str();
         let read = |d: &str| std::fs::read(env.path().join(d).join(f)).unwrap();
         assert_eq!(
             read("one"),

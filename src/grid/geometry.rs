@@ -9,7 +9,7 @@ use crate::pose::Pose2;
 use nalgebra::Point2;
 
 /// The geometry of a regular grid.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GridGeometry {
     resolution: f64,
     origin: Pose2,

@@ -92,7 +92,7 @@ impl MapServerMap {
             .iter()
             .map(|&v| Self::state_of_value(v))
             .collect();
-        OccupancyGrid::from_states(self.geometry.clone(), &states)
+        OccupancyGrid::from_states(self.geometry, &states)
     }
 
     /// A trinary map of an occupancy grid's ternary view.
@@ -106,7 +106,7 @@ impl MapServerMap {
                 CellState::Occupied => OCCUPIED,
             })
             .collect();
-        Self::trinary(grid.geometry().clone(), cells)
+        Self::trinary(*grid.geometry(), cells)
     }
 
     /// Reads `yaml` and the image it names.
@@ -577,7 +577,7 @@ mod tests {
                         .collect(),
                     MapMode::Raw => (0..35).map(|i| (i * 7 - 1) as i8).collect(),
                 };
-                let mut m = MapServerMap::trinary(g.clone(), values);
+                let mut m = MapServerMap::trinary(g, values);
                 m.mode = mode;
                 m.negate = negate;
                 let yaml = dir.path().join(format!("rt_{ext}.yaml"));

@@ -1,4 +1,6 @@
 //! File formats and output handling.
 
 pub mod atomic;
+pub mod carmen;
 pub mod scan_log;
+pub mod trajectory_csv;

@@ -57,7 +57,7 @@ pub fn fuse(inputs: &[PlacedGrid], resolution: f64, rule: FusionRule) -> Option<
                 .max(1.0) as usize
         })
         .collect();
-    let mut out = OccupancyGrid::new(geometry.clone());
+    let mut out = OccupancyGrid::new(geometry);
     for row in 0..geometry.height() {
         for col in 0..geometry.width() {
             let mut state = CellState::Unknown;
@@ -104,7 +104,7 @@ mod tests {
     #[test]
     fn log_odds_rule_adds_evidence() {
         let g = GridGeometry::new(1.0, pose(0.0, 0.0, 0.0), 2, 1).unwrap();
-        let mut a = OccupancyGrid::new(g.clone());
+        let mut a = OccupancyGrid::new(g);
         let mut b = OccupancyGrid::new(g);
         a.log_odds_mut()
             .copy_from_slice(&[log_odds(0.6), log_odds(0.6)]);

@@ -121,6 +121,39 @@ impl Default for OdometryNoise {
     }
 }
 
+/// How a robot maps (its grid SLAM): the `[robots.slam]` table.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SlamSpec {
+    /// Cell size of the robot's map (m). Default 0.04 (the seed's classroom maps).
+    pub resolution: f64,
+    /// A preallocated map of `[width, height]` cells centred on the start pose (the seed's 1248 or
+    /// 544); absent, the map grows as needed.
+    pub size_cells: Option<[usize; 2]>,
+    /// Half-width of the scan matcher's translation window (m). Default 0.3.
+    pub search_window_m: f64,
+    /// Half-width of the scan matcher's rotation window (degrees). Default 15.
+    pub search_window_deg: f64,
+    /// Beams with no return clear free space up to this range (m). Default 4.
+    pub no_return_clear_range: f64,
+    /// Width of the scan matcher's likelihood kernel (cells). Default 1: simulated walls are exact
+    /// lines (real logs want 1.5, the default of `mrmap slam`).
+    pub field_sigma_cells: f64,
+}
+
+impl Default for SlamSpec {
+    fn default() -> Self {
+        Self {
+            resolution: 0.04,
+            size_cells: None,
+            search_window_m: 0.3,
+            search_window_deg: 15.0,
+            no_return_clear_range: 4.0,
+            field_sigma_cells: 1.0,
+        }
+    }
+}
+
 /// One step of a teleop script.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ScriptStep {
@@ -161,6 +194,8 @@ pub struct RobotSpec {
     pub lidar: LidarSpec,
     /// Odometry noise.
     pub odometry: OdometryNoise,
+    /// The robot's SLAM.
+    pub slam: SlamSpec,
     /// The teleop script; empty means the robot stays where it is.
     pub script: Vec<ScriptStep>,
 }
@@ -226,6 +261,8 @@ struct RobotFile {
     lidar: LidarSpec,
     #[serde(default)]
     odometry: OdometryNoise,
+    #[serde(default)]
+    slam: SlamSpec,
     #[serde(default)]
     script: Vec<StepFile>,
 }
@@ -408,6 +445,20 @@ impl Scenario {
         ] {
             c.non_negative(&f(&format!("odometry.{name}")), a)?;
         }
+        let m = r.slam;
+        c.positive(&f("slam.resolution"), m.resolution)?;
+        if let Some([w, h]) = m.size_cells
+            && (w == 0 || h == 0 || w.saturating_mul(h) > 100_000_000)
+        {
+            return Err(c.fail(
+                &f("slam.size_cells"),
+                format!("[{w}, {h}] must be positive and at most 10^8 cells"),
+            ));
+        }
+        c.positive(&f("slam.search_window_m"), m.search_window_m)?;
+        c.positive(&f("slam.search_window_deg"), m.search_window_deg)?;
+        c.non_negative(&f("slam.no_return_clear_range"), m.no_return_clear_range)?;
+        c.positive(&f("slam.field_sigma_cells"), m.field_sigma_cells)?;
         let mut script = Vec::with_capacity(r.script.len());
         for (k, s) in r.script.into_iter().enumerate() {
             let sf = |field: &str| f(&format!("script[{k}].{field}"));
@@ -445,6 +496,7 @@ impl Scenario {
             limits: l,
             lidar,
             odometry: o,
+            slam: m,
             script,
         })
     }

@@ -6,5 +6,5 @@ pub mod builtin;
 mod config;
 
 pub use config::{
-    DriveLimits, LidarSpec, OdometryNoise, RobotSpec, Scenario, ScriptStep, WorldSpec,
+    DriveLimits, LidarSpec, OdometryNoise, RobotSpec, Scenario, ScriptStep, SlamSpec, WorldSpec,
 };

@@ -1,8 +1,10 @@
-//! Map quality against the truth, computed on the truth's cells. The map is resampled onto the
-//! truth's grid by [`crate::grid::resample`] (nearest cell when the map is finer or equal, the
-//! strongest of k × k looks when it is coarser), so maps and truths of any resolutions compare.
+//! Map quality against the truth, computed on the truth's extent at the coarser of the two
+//! resolutions ([`evaluation_geometry`]). Both are resampled onto that grid by
+//! [`crate::grid::resample`] (nearest cell when the source is finer or equal, the strongest of
+//! k × k looks when it is coarser), so maps and truths of any resolutions compare, and a wall one
+//! map cell off is within the one-cell tolerance whichever grid is finer.
 //!
-//! Definitions (every count is over truth cells; "known" means the map says free or occupied):
+//! Definitions (every count is over evaluation cells; "known" means the map says free or occupied):
 //! - occupied / free precision, recall, F1: the confusion of map and truth over the known cells;
 //! - occupied F1 within k cells: a map wall is correct when a truth wall is within k cells
 //!   (Euclidean, centre to centre), a truth wall is found when a map wall is within k cells; truth
@@ -16,7 +18,7 @@
 
 use crate::grid::distance::squared_distance_transform;
 use crate::grid::resample::PlacedGrid;
-use crate::grid::{CellState, OccupancyGrid};
+use crate::grid::{CellState, GridGeometry, OccupancyGrid};
 use crate::pose::Pose2;
 use serde::Serialize;
 
@@ -55,6 +57,8 @@ fn ratio(a: usize, b: usize) -> f64 {
 /// Every metric of one map against the truth.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct MapScore {
+    /// Cell size of the grid the map and the truth were compared on (m): the coarser of the two.
+    pub evaluated_resolution_m: f64,
     /// Truth cells the map knows.
     pub known_cells: usize,
     /// Occupied class, exact cells.
@@ -83,17 +87,35 @@ pub struct MapScore {
     pub false_free_rate: f64,
 }
 
+/// The grid both are compared on: the truth's extent and frame, at the coarser of the two
+/// resolutions, so that "one cell" of tolerance is one cell of the coarser map and a map is not
+/// penalised for walls thinner than its cells can draw. Both are resampled onto it with the max rule.
+pub fn evaluation_geometry(map: &GridGeometry, truth: &GridGeometry) -> GridGeometry {
+    if map.resolution() <= truth.resolution() {
+        return *truth;
+    }
+    let (ex, ey) = truth.extent();
+    let res = map.resolution();
+    GridGeometry::new(
+        res,
+        *truth.origin(),
+        (ex / res - 1e-9).ceil().max(1.0) as usize,
+        (ey / res - 1e-9).ceil().max(1.0) as usize,
+    )
+    .expect("a positive resolution and a finite origin")
+}
+
 /// Scores `map`, whose frame has pose `map_in_truth` in the truth's frame, against `truth`
 /// (whose cells are all known: walls occupied, the rest free).
 pub fn score_map(map: &OccupancyGrid, map_in_truth: &Pose2, truth: &OccupancyGrid) -> MapScore {
-    let g = truth.geometry();
+    let g = &evaluation_geometry(map.geometry(), truth.geometry());
     let res = g.resolution();
     let seen = PlacedGrid {
         grid: map,
         pose: *map_in_truth,
     }
     .states_on(g);
-    let truth_states = truth.states();
+    let truth_states = PlacedGrid::unmoved(truth).states_on(g);
     let (w, h) = (g.width(), g.height());
     let (mut tp, mut fp, mut fneg, mut tn) = (0usize, 0usize, 0usize, 0usize);
     let mut truth_free = 0usize;
@@ -164,6 +186,7 @@ pub fn score_map(map: &OccupancyGrid, map_in_truth: &Pose2, truth: &OccupancyGri
         ((tp + fp) as f64 * (tp + fneg) as f64 + (fneg + tn) as f64 * (fp + tn) as f64) / (n * n)
     };
     MapScore {
+        evaluated_resolution_m: res,
         known_cells: known,
         occupied: ClassScore::new(tp, tp + fp, tp + fneg),
         free: ClassScore::new(tn, tn + fneg, tn + fp),
@@ -252,14 +275,16 @@ mod tests {
     }
 
     #[test]
-    fn coarser_map_placed_by_pose_compares_on_the_truth_cells() {
+    fn coarser_map_is_compared_on_its_own_cell_size() {
         let t = truth();
         // A 0.2 m map of three cells placed 0.2 m to the left: it covers x ∈ [-0.2, 0.4].
         let m = grid(0.2, 3, &[U, O, F]);
         let s = score_map(&m, &pose(-0.2, 0.0, 0.0), &t);
-        // Truth cells 0, 1 (x ∈ [0, 0.2]) look at the map's occupied cell, 2, 3 at its free cell.
-        assert_eq!(s.known_cells, 4);
-        assert_eq!(s.occupied, ClassScore::new(1, 2, 1));
-        assert!((s.coverage - 0.5).abs() < 1e-12);
+        // On 0.2 m cells the truth reads [wall, free, wall] (max rule over pairs of 0.1 m cells);
+        // the map knows the first two: its wall on the truth's, its free cell on the free one.
+        assert_eq!(s.evaluated_resolution_m, 0.2);
+        assert_eq!(s.known_cells, 2);
+        assert_eq!(s.occupied, ClassScore::new(1, 1, 1));
+        assert!((s.coverage - 1.0).abs() < 1e-12);
     }
 }

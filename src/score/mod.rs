@@ -1,6 +1,7 @@
-//! Scoring a map against the ground truth. (The `mrmap score` command and the pictures grow here
-//! next; see issue 5.)
+//! Scoring against the ground truth: map metrics and trajectory metrics.
 
 pub mod metrics;
+pub mod trajectory;
 
 pub use metrics::{MapScore, score_map};
+pub use trajectory::{AbsoluteError, RelativeError, absolute_error, relative_error};

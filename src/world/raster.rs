@@ -129,7 +129,7 @@ impl World {
                 }
             })
             .collect();
-        MapServerMap::trinary(self.geometry.clone(), cells)
+        MapServerMap::trinary(self.geometry, cells)
     }
 }
 

@@ -1,0 +1,81 @@
+//! SLAM speed: time per scan (matching + insertion) on scans recorded from the classroom-three
+//! scenario, against 360- and 180-beam lasers and 0.04 / 0.02 m maps of growing size. The baseline
+//! of each group is the default case (360 beams, 0.04 m, the seed's 544 × 544 map).
+
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use mrmap::scenario::{LidarSpec, builtin};
+use mrmap::sim::Simulation;
+use mrmap::slam::{BeamLayout, GridSlam, MapSize, SlamOptions};
+use std::hint::black_box;
+
+struct Recording {
+    layout: BeamLayout,
+    scans: Vec<(f64, mrmap::pose::Pose2, Vec<f32>)>,
+}
+
+/// The first `seconds` of robot_0 in classroom-three with a `beams`-beam, 360° laser.
+fn record(beams: usize, seconds: f64) -> Recording {
+    let mut scenario = builtin::builtin("classroom-three").unwrap().unwrap();
+    scenario.robots.truncate(1);
+    scenario.robots[0].lidar = LidarSpec {
+        beams,
+        fov: std::f64::consts::TAU,
+        ..LidarSpec::default()
+    };
+    let world = builtin::load_world(&scenario).unwrap();
+    let mut sim = Simulation::new(&scenario, &world).unwrap();
+    let mut scans = Vec::new();
+    while sim.time() < seconds {
+        for r in sim.step() {
+            scans.push((r.time, r.odometry, r.ranges));
+        }
+    }
+    let (first_bearing, increment) = scenario.robots[0].lidar.beam_angles();
+    Recording {
+        layout: BeamLayout {
+            first_bearing,
+            increment,
+            max_range: scenario.robots[0].lidar.max_range,
+        },
+        scans,
+    }
+}
+
+fn replay(rec: &Recording, options: SlamOptions) -> GridSlam {
+    let mut slam = GridSlam::new(options, rec.layout);
+    for (t, odo, ranges) in &rec.scans {
+        slam.process(*t, odo, ranges, None);
+    }
+    slam
+}
+
+fn per_scan(c: &mut Criterion) {
+    let seconds = 30.0;
+    let mut group = c.benchmark_group("slam_30s_replay");
+    group.sample_size(10);
+    for beams in [360, 180] {
+        let rec = record(beams, seconds);
+        for (res, cells) in [(0.04, 544), (0.04, 1088), (0.02, 1088), (0.02, 2176)] {
+            let options = SlamOptions {
+                resolution: res,
+                size: MapSize::Fixed {
+                    width: cells,
+                    height: cells,
+                },
+                ..SlamOptions::default()
+            };
+            let id = format!("{beams}beams_{res}m_{cells}cells_{}scans", rec.scans.len());
+            group.bench_function(BenchmarkId::from_parameter(id), |b| {
+                b.iter(|| black_box(replay(&rec, options)))
+            });
+        }
+        let id = format!("{beams}beams_0.04m_growing_{}scans", rec.scans.len());
+        group.bench_function(BenchmarkId::from_parameter(id), |b| {
+            b.iter(|| black_box(replay(&rec, SlamOptions::default())))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, per_scan);
+criterion_main!(benches);

@@ -1,0 +1,332 @@
+//! Real-time correlative scan matching (E. Olson, "Real-time correlative scan matching", ICRA
+//! 2009), in its multi-resolution form: an exhaustive search over a window of rotations and
+//! translations around the prior, made fast by branch and bound over a pyramid of block maxima of
+//! the likelihood field (as in Cartographer's fast correlative scan matcher, Hess et al. 2016).
+//! The score of a pose is the mean field value at the scan's points; the result is the best pose
+//! on the search lattice (one cell, one angular step), which Gauss–Newton then refines.
+
+use super::field::LikelihoodField;
+use crate::pose::{Pose2, pose, xy_theta};
+use nalgebra::Point2;
+
+/// The search window and lattice.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CorrelativeOptions {
+    /// Half-width of the translation window (m). Default 0.3 m.
+    pub linear_window: f64,
+    /// Half-width of the rotation window (rad). Default 15°.
+    pub angular_window: f64,
+    /// A match scoring below this mean field value is rejected. Default 0.3.
+    pub min_score: f64,
+}
+
+/// How far from the prior the pose may plausibly be: a candidate's score is multiplied by
+/// exp(−½ (|Δt| / σₜ)² − ½ (Δθ / σᵣ)²) (Olson's p(x | u); Cartographer's real-time matcher weighs
+/// candidates the same way), so that where the scan alone cannot decide (along a corridor) the
+/// odometry does.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotionPrior {
+    /// σₜ (m).
+    pub sigma_m: f64,
+    /// σᵣ (rad).
+    pub sigma_rad: f64,
+}
+
+impl Default for CorrelativeOptions {
+    fn default() -> Self {
+        Self {
+            linear_window: 0.3,
+            angular_window: 15f64.to_radians(),
+            min_score: 0.3,
+        }
+    }
+}
+
+/// A match: the pose found and its score.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Match {
+    /// Pose of the scan origin in the map frame.
+    pub pose: Pose2,
+    /// Mean field value at the scan points (0…1), without the prior.
+    pub score: f64,
+}
+
+/// The matcher.
+#[derive(Debug, Clone)]
+pub struct CorrelativeMatcher {
+    options: CorrelativeOptions,
+}
+
+struct Candidate {
+    rotation: usize,
+    dx: i32,
+    dy: i32,
+    /// Fit times the prior: what the search maximises (an upper bound above the leaves).
+    score: f32,
+    /// Mean field value alone (an upper bound above the leaves).
+    fit: f32,
+}
+
+impl CorrelativeMatcher {
+    /// A matcher with `options`.
+    pub fn new(options: CorrelativeOptions) -> Self {
+        Self { options }
+    }
+
+    /// The options.
+    pub fn options(&self) -> &CorrelativeOptions {
+        &self.options
+    }
+
+    /// The best pose for `points` (scan frame) within the window around `prior`, or `None` when
+    /// nothing in the window scores `min_score`.
+    pub fn best_match(
+        &self,
+        field: &LikelihoodField,
+        points: &[Point2<f64>],
+        prior: &Pose2,
+        uncertainty: &MotionPrior,
+    ) -> Option<Match> {
+        if points.is_empty() {
+            return None;
+        }
+        let geometry = *field.geometry();
+        let res = geometry.resolution();
+        let reach = points
+            .iter()
+            .map(|p| p.coords.norm())
+            .fold(0.0f64, f64::max)
+            .max(res);
+        // The rotation that moves the farthest point by one cell (Hess et al. 2016, eq. 7).
+        let step = (1.0 - res * res / (2.0 * reach * reach)).acos().max(1e-4);
+        let turns = (self.options.angular_window / step).ceil() as i32;
+        let window = (self.options.linear_window / res).ceil() as i32;
+        let (px, py, pth) = xy_theta(prior);
+        // Points of each rotation, as integer cells of the prior's translation.
+        let scans: Vec<Vec<(i32, i32)>> = (-turns..=turns)
+            .map(|k| {
+                let (s, c) = (pth + k as f64 * step).sin_cos();
+                points
+                    .iter()
+                    .map(|p| {
+                        let w = Point2::new(px + c * p.x - s * p.y, py + s * p.x + c * p.y);
+                        let (u, v) = geometry.to_cell_coords(&w);
+                        (u.floor() as i32, v.floor() as i32)
+                    })
+                    .collect()
+            })
+            .collect();
+        let n = points.len() as f32;
+        // The prior's factor for a rotation, and its largest value over a block of translations
+        // (from the block's nearest point to the prior), which keeps the bounds upper bounds.
+        let (ts, rs) = (res / uncertainty.sigma_m, step / uncertainty.sigma_rad);
+        let rotation_prior: Vec<f32> = (0..scans.len())
+            .map(|rot| {
+                let k = (rot as i32 - turns) as f64 * rs;
+                (-0.5 * k * k).exp() as f32
+            })
+            .collect();
+        let translation_prior = |k: usize, dx: i32, dy: i32| -> f32 {
+            let span = (1i32 << k) - 1;
+            let nearest = |lo: i32| -> f64 {
+                if lo > 0 {
+                    lo as f64
+                } else if lo + span < 0 {
+                    (lo + span) as f64
+                } else {
+                    0.0
+                }
+            };
+            let (x, y) = (nearest(dx) * ts, nearest(dy) * ts);
+            (-0.5 * (x * x + y * y)).exp() as f32
+        };
+        let score_at = |rot: usize, k: usize, dx: i32, dy: i32| -> (f32, f32) {
+            let fit = scans[rot]
+                .iter()
+                .map(|&(c, r)| field.bound(k, c + dx, r + dy))
+                .sum::<f32>()
+                / n;
+            (
+                fit * rotation_prior[rot] * translation_prior(k, dx, dy),
+                fit,
+            )
+        };
+        let depth = field.depth().min((2 * window + 1).ilog2() as usize);
+        let top = 1i32 << depth;
+        let mut stack: Vec<(usize, Candidate)> = Vec::new();
+        let mut roots = Vec::new();
+        for rot in 0..scans.len() {
+            let mut dx = -window;
+            while dx <= window {
+                let mut dy = -window;
+                while dy <= window {
+                    let (score, fit) = score_at(rot, depth, dx, dy);
+                    roots.push(Candidate {
+                        rotation: rot,
+                        dx,
+                        dy,
+                        score,
+                        fit,
+                    });
+                    dy += top;
+                }
+                dx += top;
+            }
+        }
+        // Lowest first, so the best is popped first.
+        roots.sort_by(|a, b| a.score.total_cmp(&b.score));
+        stack.extend(roots.into_iter().map(|c| (depth, c)));
+        let mut best_score = 0.0f32;
+        let mut best: Option<Candidate> = None;
+        while let Some((k, c)) = stack.pop() {
+            if c.score <= best_score || c.fit < self.options.min_score as f32 {
+                continue;
+            }
+            if k == 0 {
+                best_score = c.score;
+                best = Some(c);
+                continue;
+            }
+            let half = 1i32 << (k - 1);
+            let mut children = Vec::with_capacity(4);
+            for ox in [0, half] {
+                for oy in [0, half] {
+                    let (dx, dy) = (c.dx + ox, c.dy + oy);
+                    if dx > window || dy > window {
+                        continue;
+                    }
+                    let (score, fit) = score_at(c.rotation, k - 1, dx, dy);
+                    children.push(Candidate {
+                        rotation: c.rotation,
+                        dx,
+                        dy,
+                        score,
+                        fit,
+                    });
+                }
+            }
+            children.sort_by(|a, b| a.score.total_cmp(&b.score));
+            stack.extend(children.into_iter().map(|ch| (k - 1, ch)));
+        }
+        best.map(|c| {
+            let theta = pth + (c.rotation as i32 - turns) as f64 * step;
+            Match {
+                pose: pose(px + c.dx as f64 * res, py + c.dy as f64 * res, theta),
+                score: c.fit as f64,
+            }
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::{CellState, GridGeometry, OccupancyGrid};
+    use crate::pose::angle_distance;
+    use rand::{RngExt, SeedableRng};
+
+    const LOOSE: MotionPrior = MotionPrior {
+        sigma_m: 1.0,
+        sigma_rad: 1.0,
+    };
+
+    /// A room with a few boxes, its occupied cells, and the scan points seen from `at`.
+    fn room() -> OccupancyGrid {
+        let geo = GridGeometry::new(0.05, pose(-5.0, -5.0, 0.0), 200, 200).unwrap();
+        let mut states = vec![CellState::Free; geo.len()];
+        let mut wall = |c: usize, r: usize| states[geo.index(c, r)] = CellState::Occupied;
+        for i in 20..180 {
+            wall(i, 20);
+            wall(i, 179);
+            wall(20, i);
+            wall(179, i);
+        }
+        for i in 60..90 {
+            wall(i, 120);
+            wall(130, i);
+        }
+        for i in 0..25 {
+            wall(100 + i, 40 + i);
+        }
+        OccupancyGrid::from_states(geo, &states)
+    }
+
+    fn points_seen(map: &OccupancyGrid, at: &Pose2) -> Vec<Point2<f64>> {
+        let geo = map.geometry();
+        (0..map.geometry().len())
+            .filter(|i| map.state(*i) == CellState::Occupied)
+            .map(|i| {
+                let (c, r) = geo.col_row(i);
+                at.inverse_transform_point(&geo.cell_center(c, r))
+            })
+            .step_by(3)
+            .collect()
+    }
+
+    #[test]
+    fn finds_the_true_pose_from_offset_priors() {
+        let map = room();
+        let field = LikelihoodField::of_map(&map, 1.0, 4);
+        let matcher = CorrelativeMatcher::new(CorrelativeOptions::default());
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(42);
+        for _ in 0..20 {
+            let truth = pose(
+                rng.random_range(-2.0..2.0),
+                rng.random_range(-2.0..2.0),
+                rng.random_range(-3.0..3.0),
+            );
+            let (x, y, th) = xy_theta(&truth);
+            let prior = pose(
+                x + rng.random_range(-0.25..0.25),
+                y + rng.random_range(-0.25..0.25),
+                th + rng.random_range(-0.2..0.2),
+            );
+            let points = points_seen(&map, &truth);
+            let m = matcher
+                .best_match(&field, &points, &prior, &LOOSE)
+                .expect("a match");
+            let (mx, my, mth) = xy_theta(&m.pose);
+            assert!((mx - x).hypot(my - y) < 0.05, "{:?} vs {:?}", m.pose, truth);
+            assert!(angle_distance(mth, th) < 0.02);
+            assert!(m.score > 0.8);
+        }
+    }
+
+    #[test]
+    fn branch_and_bound_equals_exhaustive_search() {
+        let map = room();
+        let field = LikelihoodField::of_map(&map, 1.0, 3);
+        let flat = LikelihoodField::of_map(&map, 1.0, 0);
+        let options = CorrelativeOptions {
+            linear_window: 0.2,
+            angular_window: 0.05,
+            min_score: 0.0,
+        };
+        let matcher = CorrelativeMatcher::new(options);
+        let truth = pose(0.3, -0.2, 0.4);
+        let points = points_seen(&map, &truth);
+        let prior = pose(0.38, -0.13, 0.43);
+        let fast = matcher.best_match(&field, &points, &prior, &LOOSE).unwrap();
+        let slow = matcher.best_match(&flat, &points, &prior, &LOOSE).unwrap();
+        assert!((fast.score - slow.score).abs() < 1e-6);
+    }
+
+    #[test]
+    fn refuses_when_nothing_fits() {
+        let map = room();
+        let field = LikelihoodField::of_map(&map, 1.0, 4);
+        let matcher = CorrelativeMatcher::new(CorrelativeOptions::default());
+        // Points on a circle far from any wall.
+        let points: Vec<Point2<f64>> = (0..100)
+            .map(|i| {
+                let a = i as f64 * 0.0628;
+                Point2::new(0.3 * a.cos(), 0.3 * a.sin())
+            })
+            .collect();
+        assert!(
+            matcher
+                .best_match(&field, &points, &pose(0.0, 0.0, 0.0), &LOOSE)
+                .is_none()
+        );
+    }
+}

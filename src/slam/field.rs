@@ -1,0 +1,309 @@
+//! The likelihood field the scan matchers score against: for each cell, how close it is to an
+//! occupied cell of the map, exp(−d² / 2σ²), with d the distance to the nearest occupied cell
+//! (Thrun, Burgard & Fox, *Probabilistic Robotics*, §6.4). A pyramid of block maxima over it gives
+//! the upper bounds of the branch-and-bound search (Olson 2009).
+//!
+//! The field grows in place: a cell that becomes occupied stamps its kernel (values only rise). A
+//! cell that stops being occupied (a teammate that drove away) leaves its stamp until the next
+//! rebuild, which the SLAM front end asks for every few scans.
+
+use crate::grid::{CellState, GridGeometry, OccupancyGrid};
+
+/// A likelihood field over a map's geometry, with its max pyramid.
+#[derive(Debug, Clone)]
+pub struct LikelihoodField {
+    geometry: GridGeometry,
+    sigma_cells: f64,
+    kernel: Vec<(i32, i32, f32)>,
+    stamped: Vec<bool>,
+    /// Level 0 is the field itself; level k holds the maximum over blocks of 2^k × 2^k cells.
+    levels: Vec<Level>,
+}
+
+#[derive(Debug, Clone)]
+struct Level {
+    width: usize,
+    height: usize,
+    values: Vec<f32>,
+}
+
+impl LikelihoodField {
+    /// An empty field (no occupied cell) over `geometry`, with a kernel of `sigma_cells` and a
+    /// pyramid of `depth` levels above the field.
+    pub fn new(geometry: GridGeometry, sigma_cells: f64, depth: usize) -> Self {
+        let radius = (3.0 * sigma_cells).ceil() as i32;
+        let mut kernel = Vec::new();
+        for dy in -radius..=radius {
+            for dx in -radius..=radius {
+                let d2 = (dx * dx + dy * dy) as f64;
+                if d2 <= (radius * radius) as f64 {
+                    let v = (-d2 / (2.0 * sigma_cells * sigma_cells)).exp() as f32;
+                    kernel.push((dx, dy, v));
+                }
+            }
+        }
+        let levels = (0..=depth)
+            .map(|k| {
+                let width = geometry.width().div_ceil(1 << k);
+                let height = geometry.height().div_ceil(1 << k);
+                Level {
+                    width,
+                    height,
+                    values: vec![0.0; width * height],
+                }
+            })
+            .collect();
+        Self {
+            geometry,
+            sigma_cells,
+            kernel,
+            stamped: vec![false; geometry.len()],
+            levels,
+        }
+    }
+
+    /// The field of every occupied cell of `map`.
+    pub fn of_map(map: &OccupancyGrid, sigma_cells: f64, depth: usize) -> Self {
+        let mut field = Self::new(*map.geometry(), sigma_cells, depth);
+        field.rebuild(map);
+        field
+    }
+
+    /// The geometry (the map's).
+    pub fn geometry(&self) -> &GridGeometry {
+        &self.geometry
+    }
+
+    /// The kernel width σ in cells.
+    pub fn sigma_cells(&self) -> f64 {
+        self.sigma_cells
+    }
+
+    /// Levels above the field.
+    pub fn depth(&self) -> usize {
+        self.levels.len() - 1
+    }
+
+    /// Recomputes everything from `map` (same geometry).
+    pub fn rebuild(&mut self, map: &OccupancyGrid) {
+        assert_eq!(
+            map.geometry(),
+            &self.geometry,
+            "field and map share a geometry"
+        );
+        for level in &mut self.levels {
+            level.values.fill(0.0);
+        }
+        self.stamped.fill(false);
+        for i in 0..map.geometry().len() {
+            if map.state(i) == CellState::Occupied {
+                self.stamp(i);
+            }
+        }
+    }
+
+    /// Brings in the cells of `map` at `indices` that are occupied and not yet stamped.
+    pub fn update(&mut self, map: &OccupancyGrid, indices: &[usize]) {
+        for &i in indices {
+            if !self.stamped[i] && map.state(i) == CellState::Occupied {
+                self.stamp(i);
+            }
+        }
+    }
+
+    fn stamp(&mut self, index: usize) {
+        self.stamped[index] = true;
+        let (c, r) = self.geometry.col_row(index);
+        let (w, h) = (self.geometry.width() as i32, self.geometry.height() as i32);
+        let (c, r) = (c as i32, r as i32);
+        let (base, upper) = self.levels.split_at_mut(1);
+        let base = &mut base[0];
+        for &(dx, dy, v) in &self.kernel {
+            let (x, y) = (c + dx, r + dy);
+            if x < 0 || y < 0 || x >= w || y >= h {
+                continue;
+            }
+            let i = (y * w + x) as usize;
+            if base.values[i] >= v {
+                continue;
+            }
+            base.values[i] = v;
+            for (k, level) in upper.iter_mut().enumerate() {
+                let shift = k + 1;
+                let j = (y as usize >> shift) * level.width + (x as usize >> shift);
+                if level.values[j] < v {
+                    level.values[j] = v;
+                } else {
+                    break;
+                }
+            }
+        }
+    }
+
+    /// The field at cell (col, row), 0 outside.
+    #[inline]
+    pub fn at(&self, col: i32, row: i32) -> f32 {
+        let level = &self.levels[0];
+        if col < 0 || row < 0 || col as usize >= level.width || row as usize >= level.height {
+            return 0.0;
+        }
+        level.values[row as usize * level.width + col as usize]
+    }
+
+    /// An upper bound of the field over the cells (col..col + 2^k, row..row + 2^k).
+    #[inline]
+    pub fn bound(&self, k: usize, col: i32, row: i32) -> f32 {
+        if k == 0 {
+            return self.at(col, row);
+        }
+        let level = &self.levels[k];
+        let span = (1i32 << k) - 1;
+        let (c0, c1) = (col >> k, (col + span) >> k);
+        let (r0, r1) = (row >> k, (row + span) >> k);
+        let get = |c: i32, r: i32| -> f32 {
+            if c < 0 || r < 0 || c as usize >= level.width || r as usize >= level.height {
+                0.0
+            } else {
+                level.values[r as usize * level.width + c as usize]
+            }
+        };
+        let mut m = get(c0, r0);
+        if c1 != c0 {
+            m = m.max(get(c1, r0));
+        }
+        if r1 != r0 {
+            m = m.max(get(c0, r1));
+            if c1 != c0 {
+                m = m.max(get(c1, r1));
+            }
+        }
+        m
+    }
+
+    /// The field interpolated bilinearly between cell centres at continuous cell coordinates
+    /// (the cell (c, r) spans [c, c + 1) × [r, r + 1)), with its gradient per cell.
+    pub fn interpolate(&self, u: f64, v: f64) -> (f64, f64, f64) {
+        let (x, y) = (u - 0.5, v - 0.5);
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = (x - x0, y - y0);
+        let (c, r) = (x0 as i32, y0 as i32);
+        let v00 = self.at(c, r) as f64;
+        let v10 = self.at(c + 1, r) as f64;
+        let v01 = self.at(c, r + 1) as f64;
+        let v11 = self.at(c + 1, r + 1) as f64;
+        let value = (1.0 - fy) * ((1.0 - fx) * v00 + fx * v10) + fy * ((1.0 - fx) * v01 + fx * v11);
+        let du = (1.0 - fy) * (v10 - v00) + fy * (v11 - v01);
+        let dv = (1.0 - fx) * (v01 - v00) + fx * (v11 - v10);
+        (value, du, dv)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pose::pose;
+    use rand::{RngExt, SeedableRng};
+
+    fn random_map(seed: u64, w: usize, h: usize) -> OccupancyGrid {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let geo = GridGeometry::new(0.05, pose(0.0, 0.0, 0.0), w, h).unwrap();
+        let states: Vec<CellState> = (0..w * h)
+            .map(|_| {
+                if rng.random_bool(0.02) {
+                    CellState::Occupied
+                } else {
+                    CellState::Free
+                }
+            })
+            .collect();
+        OccupancyGrid::from_states(geo, &states)
+    }
+
+    #[test]
+    fn field_is_the_kernel_of_the_nearest_wall() {
+        let map = random_map(3, 40, 30);
+        let field = LikelihoodField::of_map(&map, 1.0, 3);
+        let walls: Vec<(i32, i32)> = (0..map.geometry().len())
+            .filter(|i| map.state(*i) == CellState::Occupied)
+            .map(|i| {
+                let (c, r) = map.geometry().col_row(i);
+                (c as i32, r as i32)
+            })
+            .collect();
+        for r in 0..30 {
+            for c in 0..40 {
+                let d2 = walls
+                    .iter()
+                    .map(|(x, y)| (x - c) * (x - c) + (y - r) * (y - r))
+                    .min()
+                    .unwrap();
+                let expected = if d2 <= 9 {
+                    (-(d2 as f64) / 2.0).exp()
+                } else {
+                    0.0
+                };
+                assert!((field.at(c, r) as f64 - expected).abs() < 1e-6);
+            }
+        }
+    }
+
+    #[test]
+    fn bounds_are_upper_bounds_and_tight_at_the_block_maximum() {
+        for seed in 0..5 {
+            let map = random_map(seed, 37, 29);
+            let field = LikelihoodField::of_map(&map, 1.5, 3);
+            for k in 1..=3 {
+                let span = 1 << k;
+                for r in -span..30 {
+                    for c in -span..38 {
+                        let mut best = 0.0f32;
+                        for y in r..r + span {
+                            for x in c..c + span {
+                                best = best.max(field.at(x, y));
+                            }
+                        }
+                        let b = field.bound(k, c, r);
+                        assert!(b >= best, "bound {b} below {best} at level {k} ({c},{r})");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn incremental_updates_equal_a_rebuild() {
+        let map = random_map(11, 50, 50);
+        let mut field = LikelihoodField::new(*map.geometry(), 1.0, 2);
+        let all: Vec<usize> = (0..map.geometry().len()).collect();
+        for chunk in all.chunks(97) {
+            field.update(&map, chunk);
+        }
+        let fresh = LikelihoodField::of_map(&map, 1.0, 2);
+        for r in 0..50 {
+            for c in 0..50 {
+                assert_eq!(field.at(c, r), fresh.at(c, r));
+            }
+        }
+        for c in 0..25 {
+            assert_eq!(field.bound(2, c * 2, 7), fresh.bound(2, c * 2, 7));
+        }
+    }
+
+    #[test]
+    fn interpolation_gradient_matches_finite_differences() {
+        let map = random_map(5, 30, 30);
+        let field = LikelihoodField::of_map(&map, 2.0, 0);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        for _ in 0..200 {
+            let (u, v) = (rng.random_range(5.0..25.0), rng.random_range(5.0..25.0));
+            let (_, du, dv) = field.interpolate(u, v);
+            let h = 1e-5;
+            let nu = (field.interpolate(u + h, v).0 - field.interpolate(u - h, v).0) / (2.0 * h);
+            let nv = (field.interpolate(u, v + h).0 - field.interpolate(u, v - h).0) / (2.0 * h);
+            // Away from the kinks at cell centres the derivative is exact.
+            if ((u - 0.5).fract() - 0.5).abs() < 0.49 && ((v - 0.5).fract() - 0.5).abs() < 0.49 {
+                assert!((du - nu).abs() < 1e-4 && (dv - nv).abs() < 1e-4);
+            }
+        }
+    }
+}

@@ -1,0 +1,144 @@
+//! Local refinement of a scan pose by Gauss–Newton on the bilinearly interpolated likelihood field,
+//! as Hector SLAM does on its occupancy map (Kohlbrecher et al., "A flexible and scalable SLAM
+//! system with full 3D motion estimation", SSRR 2011): minimise Σ (1 − F(T·pᵢ))² over T = (x, y, θ).
+//! It starts from the correlative matcher's lattice pose and reaches sub-cell, sub-step precision.
+
+use super::field::LikelihoodField;
+use crate::pose::{Pose2, pose, xy_theta};
+use nalgebra::{Matrix3, Point2, Vector3};
+
+/// Iteration limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GaussNewtonOptions {
+    /// Iterations at most. Default 10.
+    pub iterations: usize,
+    /// Stop when a step moves less than this (m, and rad × 1 m). Default 1e-4.
+    pub tolerance: f64,
+    /// The refined pose may move at most this far from the start (m); farther means the local
+    /// minimum is not the one the search found, and the start is kept. Default 0.1 m.
+    pub max_shift: f64,
+}
+
+impl Default for GaussNewtonOptions {
+    fn default() -> Self {
+        Self {
+            iterations: 10,
+            tolerance: 1e-4,
+            max_shift: 0.1,
+        }
+    }
+}
+
+/// The refiner.
+#[derive(Debug, Clone)]
+pub struct GaussNewtonRefiner {
+    options: GaussNewtonOptions,
+}
+
+impl GaussNewtonRefiner {
+    /// A refiner with `options`.
+    pub fn new(options: GaussNewtonOptions) -> Self {
+        Self { options }
+    }
+
+    /// The mean field value of `points` placed at `at` (interpolated).
+    pub fn score(field: &LikelihoodField, points: &[Point2<f64>], at: &Pose2) -> f64 {
+        let geo = field.geometry();
+        let sum: f64 = points
+            .iter()
+            .map(|p| {
+                let (u, v) = geo.to_cell_coords(&(at * p));
+                field.interpolate(u, v).0
+            })
+            .sum();
+        sum / points.len().max(1) as f64
+    }
+
+    /// The refined pose, never worse (by the interpolated score) than `start`.
+    pub fn refine(&self, field: &LikelihoodField, points: &[Point2<f64>], start: &Pose2) -> Pose2 {
+        let geo = field.geometry();
+        let inv_res = 1.0 / geo.resolution();
+        let (x0, y0, th0) = xy_theta(start);
+        let mut state = Vector3::new(x0, y0, th0);
+        let start_score = Self::score(field, points, start);
+        for _ in 0..self.options.iterations {
+            let (s, c) = state.z.sin_cos();
+            let mut h = Matrix3::zeros();
+            let mut g = Vector3::zeros();
+            for p in points {
+                let w = Point2::new(state.x + c * p.x - s * p.y, state.y + s * p.x + c * p.y);
+                let (u, v) = geo.to_cell_coords(&w);
+                let (value, du, dv) = field.interpolate(u, v);
+                // The map is axis aligned (SLAM maps are), so d(cell)/d(world) = 1/resolution.
+                let (gx, gy) = (du * inv_res, dv * inv_res);
+                let dth = gx * (-s * p.x - c * p.y) + gy * (c * p.x - s * p.y);
+                let jac = Vector3::new(gx, gy, dth);
+                let residual = 1.0 - value;
+                h += jac * jac.transpose();
+                g += jac * residual;
+            }
+            // A little damping keeps flat directions (a corridor) where they are.
+            let damping = 1e-6 * h.trace().max(1e-9);
+            let Some(step) = (h + Matrix3::identity() * damping)
+                .try_inverse()
+                .map(|i| i * g)
+            else {
+                break;
+            };
+            state += step;
+            if step.x.hypot(step.y) + step.z.abs() < self.options.tolerance {
+                break;
+            }
+        }
+        let refined = pose(state.x, state.y, state.z);
+        let moved = (state.x - x0).hypot(state.y - y0);
+        if moved <= self.options.max_shift && Self::score(field, points, &refined) >= start_score {
+            refined
+        } else {
+            *start
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::{CellState, GridGeometry, OccupancyGrid};
+    use crate::pose::angle_distance;
+    use rand::{RngExt, SeedableRng};
+
+    #[test]
+    fn converges_to_sub_cell_precision_on_a_corner_room() {
+        // Walls drawn at cell centres; points sampled on the walls' true lines.
+        let geo = GridGeometry::new(0.05, pose(0.0, 0.0, 0.0), 120, 120).unwrap();
+        let mut states = vec![CellState::Free; geo.len()];
+        for i in 10..110 {
+            for (c, r) in [(i, 10), (10, i), (i, 109), (109, i), (60, i / 2 + 30)] {
+                states[geo.index(c, r)] = CellState::Occupied;
+            }
+        }
+        let map = OccupancyGrid::from_states(geo, &states);
+        let field = LikelihoodField::of_map(&map, 1.5, 0);
+        let truth = pose(3.0, 2.8, 0.3);
+        let points: Vec<Point2<f64>> = (0..geo.len())
+            .filter(|i| states[*i] == CellState::Occupied)
+            .map(|i| {
+                let (c, r) = geo.col_row(i);
+                truth.inverse_transform_point(&geo.cell_center(c, r))
+            })
+            .collect();
+        let refiner = GaussNewtonRefiner::new(GaussNewtonOptions::default());
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        for _ in 0..20 {
+            let start = pose(
+                3.0 + rng.random_range(-0.04..0.04),
+                2.8 + rng.random_range(-0.04..0.04),
+                0.3 + rng.random_range(-0.01..0.01),
+            );
+            let r = refiner.refine(&field, &points, &start);
+            let (x, y, th) = xy_theta(&r);
+            assert!((x - 3.0).hypot(y - 2.8) < 0.005, "{r:?}");
+            assert!(angle_distance(th, 0.3) < 0.002);
+        }
+    }
+}

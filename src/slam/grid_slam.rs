@@ -1,0 +1,478 @@
+//! One robot's grid SLAM front end: odometry predicts each scan's pose, correlative search and
+//! Gauss–Newton refinement against the map built so far correct it, and the scan is inserted at
+//! the corrected pose. The map frame is the frame of the first odometry reading (for a simulated
+//! robot, its start pose): the robot knows nothing of the world frame or of its teammates.
+
+use super::correlative::{CorrelativeMatcher, CorrelativeOptions, MotionPrior};
+use super::field::LikelihoodField;
+use super::gauss_newton::{GaussNewtonOptions, GaussNewtonRefiner};
+use super::insert::{Beam, InsertOptions, ScanInserter};
+use crate::grid::{GridGeometry, OccupancyGrid};
+use crate::pose::{Pose2, pose, position, xy_theta};
+use nalgebra::Point2;
+
+/// How big the map is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MapSize {
+    /// Starts around the first scan and grows (by whole cells, never moving old cells) as needed.
+    Growing,
+    /// A fixed number of cells, centred on the map frame's origin, as GMapping preallocates
+    /// (the seed: 1248 × 1248 at 0.02 m, 544 × 544 at 0.04 m). Beams beyond it are clipped.
+    Fixed {
+        /// Cells along x.
+        width: usize,
+        /// Cells along y.
+        height: usize,
+    },
+}
+
+/// Where a laser's beams point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BeamLayout {
+    /// Bearing of the first beam (rad, relative to the robot's heading).
+    pub first_bearing: f64,
+    /// Angle between consecutive beams (rad).
+    pub increment: f64,
+    /// Readings at or beyond this are no return (m).
+    pub max_range: f64,
+}
+
+/// How uncertain odometry is, as GMapping's motion model states it (`srr`, `srt`, `str`, `stt`):
+/// standard deviations proportional to the motion, plus a floor. They set the width of the
+/// correlative matcher's motion prior for each scan.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OdometryUncertainty {
+    /// Translation σ per metre travelled. Default 0.1 (GMapping's srr).
+    pub m_per_m: f64,
+    /// Translation σ per radian turned (m/rad). Default 0.1 (GMapping's str).
+    pub m_per_rad: f64,
+    /// Rotation σ per radian turned. Default 0.2 (GMapping's stt).
+    pub rad_per_rad: f64,
+    /// Rotation σ per metre travelled (rad/m). Default 0.2 (GMapping's srt).
+    pub rad_per_m: f64,
+    /// Translation σ with no motion (m). Default 0.05.
+    pub floor_m: f64,
+    /// Rotation σ with no motion (rad). Default 2°.
+    pub floor_rad: f64,
+    /// How much the prior counts against the scan (its exponent is multiplied by this): the mean
+    /// field value stands for a whole scan, so a full-strength prior would outvote it. Default 0.1:
+    /// a tie-breaker that holds a pose along a corridor, too weak to override a clear fit.
+    pub weight: f64,
+}
+
+impl Default for OdometryUncertainty {
+    fn default() -> Self {
+        Self {
+            m_per_m: 0.1,
+            m_per_rad: 0.1,
+            rad_per_rad: 0.2,
+            rad_per_m: 0.2,
+            floor_m: 0.05,
+            floor_rad: 2f64.to_radians(),
+            weight: 0.1,
+        }
+    }
+}
+
+impl OdometryUncertainty {
+    /// The prior's widths for an odometry motion `delta`.
+    pub fn prior_for(&self, delta: &Pose2) -> MotionPrior {
+        let t = delta.translation.vector.norm();
+        let r = delta.rotation.angle().abs();
+        let temper = 1.0 / self.weight.max(1e-9).sqrt();
+        MotionPrior {
+            sigma_m: temper * (self.floor_m + self.m_per_m * t + self.m_per_rad * r),
+            sigma_rad: temper * (self.floor_rad + self.rad_per_rad * r + self.rad_per_m * t),
+        }
+    }
+}
+
+/// Everything the SLAM front end can be told.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlamOptions {
+    /// Cell size (m). Default 0.04 m (the seed's classroom maps).
+    pub resolution: f64,
+    /// Map size. Default growing.
+    pub size: MapSize,
+    /// Beam insertion.
+    pub insert: InsertOptions,
+    /// Correlative search window.
+    pub correlative: CorrelativeOptions,
+    /// Odometry uncertainty (the correlative search's motion prior).
+    pub odometry: OdometryUncertainty,
+    /// Local refinement.
+    pub gauss_newton: GaussNewtonOptions,
+    /// Width of the likelihood field's kernel (cells). Default 1.5 (1 fits simulated scans as well
+    /// but loses real ones, whose walls are a cell or two thick).
+    pub field_sigma_cells: f64,
+    /// Rebuild the likelihood field from scratch every this many scans (stale stamps of cells
+    /// that stopped being occupied go away). Default 50.
+    pub field_rebuild_every: usize,
+    /// A local (Gauss–Newton) match from the odometry prediction scoring at least this mean field
+    /// value is taken without the correlative search. Default 0.7; 1 (or more) always searches.
+    pub local_accept_score: f64,
+    /// Returns nearer than this are ignored (m; the robot's own body). Default 0.1 m.
+    pub min_range: f64,
+    /// Returns farther than this are used only to clear space (m; far returns are sparse and
+    /// angularly imprecise). Default 30 m.
+    pub max_usable_range: f64,
+}
+
+impl Default for SlamOptions {
+    fn default() -> Self {
+        Self {
+            resolution: 0.04,
+            size: MapSize::Growing,
+            insert: InsertOptions::default(),
+            correlative: CorrelativeOptions::default(),
+            odometry: OdometryUncertainty::default(),
+            gauss_newton: GaussNewtonOptions::default(),
+            field_sigma_cells: 1.5,
+            field_rebuild_every: 50,
+            local_accept_score: 0.7,
+            min_range: 0.1,
+            max_usable_range: 30.0,
+        }
+    }
+}
+
+/// A scan pose of the SLAM trajectory.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrajectoryPoint {
+    /// Scan time (s).
+    pub time: f64,
+    /// Pose in the map frame.
+    pub pose: Pose2,
+    /// Score of the scan match (mean field value), `None` when the scan was not matched.
+    pub score: Option<f64>,
+}
+
+/// Pyramid levels of the likelihood field: enough for windows of up to 2^4 cells a side.
+const FIELD_DEPTH: usize = 4;
+/// Cells added around the scan when a growing map has to grow.
+const GROW_MARGIN_M: f64 = 2.0;
+
+/// The SLAM state of one robot.
+#[derive(Debug, Clone)]
+pub struct GridSlam {
+    options: SlamOptions,
+    layout: BeamLayout,
+    bearings: Vec<(f64, f64)>,
+    map: Option<OccupancyGrid>,
+    field: Option<LikelihoodField>,
+    inserter: ScanInserter,
+    matcher: CorrelativeMatcher,
+    refiner: GaussNewtonRefiner,
+    last_odometry: Option<Pose2>,
+    pose: Pose2,
+    trajectory: Vec<TrajectoryPoint>,
+    since_rebuild: usize,
+    points: Vec<Point2<f64>>,
+    beams: Vec<Beam>,
+    hits: Vec<usize>,
+}
+
+impl GridSlam {
+    /// A SLAM front end for a laser with `layout`.
+    pub fn new(options: SlamOptions, layout: BeamLayout) -> Self {
+        Self {
+            options,
+            layout,
+            bearings: Vec::new(),
+            map: None,
+            field: None,
+            inserter: ScanInserter::new(options.insert),
+            matcher: CorrelativeMatcher::new(options.correlative),
+            refiner: GaussNewtonRefiner::new(options.gauss_newton),
+            last_odometry: None,
+            pose: Pose2::identity(),
+            trajectory: Vec::new(),
+            since_rebuild: 0,
+            points: Vec::new(),
+            beams: Vec::new(),
+            hits: Vec::new(),
+        }
+    }
+
+    /// The options.
+    pub fn options(&self) -> &SlamOptions {
+        &self.options
+    }
+
+    /// The map so far (`None` before the first scan).
+    pub fn map(&self) -> Option<&OccupancyGrid> {
+        self.map.as_ref()
+    }
+
+    /// The current pose estimate in the map frame.
+    pub fn pose(&self) -> &Pose2 {
+        &self.pose
+    }
+
+    /// One pose per scan processed.
+    pub fn trajectory(&self) -> &[TrajectoryPoint] {
+        &self.trajectory
+    }
+
+    /// Processes one scan taken at `time` with the robot's `odometry` reading. `ignore[i]` leaves
+    /// beam i out of both matching and mapping (a beam that hit a teammate). Returns the pose.
+    pub fn process(
+        &mut self,
+        time: f64,
+        odometry: &Pose2,
+        ranges: &[f32],
+        ignore: Option<&[bool]>,
+    ) -> Pose2 {
+        let delta = self
+            .last_odometry
+            .map_or(Pose2::identity(), |last| last.inverse() * odometry);
+        let predicted = match self.last_odometry {
+            None => *odometry,
+            Some(_) => self.pose * delta,
+        };
+        let prior = self.options.odometry.prior_for(&delta);
+        self.last_odometry = Some(*odometry);
+        self.collect_points(ranges, ignore);
+        if self.map.is_none() {
+            self.map = Some(self.initial_map(&predicted));
+        }
+        let mut score = None;
+        let mut estimate = predicted;
+        if let Some(field) = &self.field
+            && self.points.len() >= 10
+        {
+            // Hector's way first: a local refinement from the odometry prediction. Only when that
+            // does not fit well does the (much dearer) correlative search look further.
+            let local = self.refiner.refine(field, &self.points, &predicted);
+            let local_score = GaussNewtonRefiner::score(field, &self.points, &local);
+            if local_score >= self.options.local_accept_score {
+                (estimate, score) = (local, Some(local_score));
+            } else if let Some(m) = self
+                .matcher
+                .best_match(field, &self.points, &predicted, &prior)
+            {
+                let refined = self.refiner.refine(field, &self.points, &m.pose);
+                let refined_score = GaussNewtonRefiner::score(field, &self.points, &refined);
+                (estimate, score) = if refined_score >= local_score {
+                    (refined, Some(refined_score))
+                } else {
+                    (local, Some(local_score))
+                };
+            }
+        }
+        self.pose = estimate;
+        self.trajectory.push(TrajectoryPoint {
+            time,
+            pose: estimate,
+            score,
+        });
+        self.insert(ranges, ignore);
+        estimate
+    }
+
+    fn beam_direction(&mut self, i: usize) -> (f64, f64) {
+        if self.bearings.len() <= i {
+            let (first, inc) = (self.layout.first_bearing, self.layout.increment);
+            self.bearings.extend((self.bearings.len()..=i).map(|k| {
+                let (s, c) = (first + k as f64 * inc).sin_cos();
+                (c, s)
+            }));
+        }
+        self.bearings[i]
+    }
+
+    fn is_return(&self, r: f32) -> bool {
+        let r = r as f64;
+        r.is_finite() && r >= self.options.min_range && r < self.layout.max_range
+    }
+
+    fn collect_points(&mut self, ranges: &[f32], ignore: Option<&[bool]>) {
+        self.points.clear();
+        for (i, &r) in ranges.iter().enumerate() {
+            if ignore.is_some_and(|m| m.get(i).copied().unwrap_or(false)) {
+                continue;
+            }
+            if self.is_return(r) && (r as f64) <= self.options.max_usable_range {
+                let (c, s) = self.beam_direction(i);
+                self.points.push(Point2::new(c * r as f64, s * r as f64));
+            }
+        }
+    }
+
+    fn insert(&mut self, ranges: &[f32], ignore: Option<&[bool]>) {
+        let clear = self.options.insert.no_return_clear_range;
+        self.beams.clear();
+        for (i, &r) in ranges.iter().enumerate() {
+            if ignore.is_some_and(|m| m.get(i).copied().unwrap_or(false)) {
+                continue;
+            }
+            let (hit, length) = if self.is_return(r) && (r as f64) <= self.options.max_usable_range
+            {
+                (true, r as f64)
+            } else if r.is_nan() || (r as f64) < self.options.min_range {
+                continue;
+            } else {
+                let length = (r as f64).min(clear).min(self.options.max_usable_range);
+                if length <= 0.0 {
+                    continue;
+                }
+                (false, length)
+            };
+            let (c, s) = self.beam_direction(i);
+            let end = self.pose * Point2::new(c * length, s * length);
+            self.beams.push(Beam { end, hit });
+        }
+        self.grow_to_fit();
+        let map = self
+            .map
+            .as_mut()
+            .expect("a map exists after the first scan");
+        self.inserter
+            .insert(map, position(&self.pose), &self.beams, &mut self.hits);
+        self.since_rebuild += 1;
+        match &mut self.field {
+            Some(field) if self.since_rebuild < self.options.field_rebuild_every => {
+                field.update(map, &self.hits);
+            }
+            _ => {
+                self.field = Some(LikelihoodField::of_map(
+                    map,
+                    self.options.field_sigma_cells,
+                    FIELD_DEPTH,
+                ));
+                self.since_rebuild = 0;
+            }
+        }
+    }
+
+    fn initial_map(&self, at: &Pose2) -> OccupancyGrid {
+        let res = self.options.resolution;
+        let geometry = match self.options.size {
+            MapSize::Fixed { width, height } => GridGeometry::new(
+                res,
+                pose(
+                    -(width as f64) * res / 2.0,
+                    -(height as f64) * res / 2.0,
+                    0.0,
+                ),
+                width,
+                height,
+            ),
+            MapSize::Growing => {
+                let (x, y, _) = xy_theta(at);
+                let side = (2.0 * GROW_MARGIN_M / res).ceil() as usize;
+                let cx = ((x - GROW_MARGIN_M) / res).floor() * res;
+                let cy = ((y - GROW_MARGIN_M) / res).floor() * res;
+                GridGeometry::new(res, pose(cx, cy, 0.0), side, side)
+            }
+        }
+        .expect("positive resolution and size are checked with the options");
+        OccupancyGrid::new(geometry)
+    }
+
+    /// Grows a growing map so that the robot and every beam end lie inside it. Old cells keep their
+    /// world position (the origin moves by whole cells).
+    fn grow_to_fit(&mut self) {
+        if self.options.size != MapSize::Growing {
+            return;
+        }
+        let map = self.map.as_ref().expect("a map exists");
+        let geo = *map.geometry();
+        let res = geo.resolution();
+        let (ox, oy, _) = xy_theta(geo.origin());
+        let (mut min_c, mut min_r) = (0i64, 0i64);
+        let (mut max_c, mut max_r) = (geo.width() as i64 - 1, geo.height() as i64 - 1);
+        let mut outside = false;
+        let robot = position(&self.pose);
+        for p in self
+            .beams
+            .iter()
+            .map(|b| b.end)
+            .chain(std::iter::once(robot))
+        {
+            let (u, v) = geo.to_cell_coords(&p);
+            let (c, r) = (u.floor() as i64, v.floor() as i64);
+            if c < min_c || r < min_r || c > max_c || r > max_r {
+                outside = true;
+            }
+            min_c = min_c.min(c);
+            min_r = min_r.min(r);
+            max_c = max_c.max(c);
+            max_r = max_r.max(r);
+        }
+        if !outside {
+            return;
+        }
+        let margin = (GROW_MARGIN_M / res).ceil() as i64;
+        let grow = |lo: i64, hi: i64, size: i64| {
+            let lo = if lo < 0 { lo - margin } else { 0 };
+            let hi = if hi >= size { hi + margin } else { size - 1 };
+            (lo, hi)
+        };
+        let (c0, c1) = grow(min_c, max_c, geo.width() as i64);
+        let (r0, r1) = grow(min_r, max_r, geo.height() as i64);
+        let (w, h) = ((c1 - c0 + 1) as usize, (r1 - r0 + 1) as usize);
+        let new_geo = GridGeometry::new(
+            res,
+            pose(ox + c0 as f64 * res, oy + r0 as f64 * res, 0.0),
+            w,
+            h,
+        )
+        .expect("a larger grid of the same resolution");
+        let mut grown = OccupancyGrid::new(new_geo);
+        grown.set_thresholds(map.thresholds());
+        {
+            let src = map.log_odds();
+            let dst = grown.log_odds_mut();
+            for r in 0..geo.height() {
+                let from = r * geo.width();
+                let to = (r as i64 - r0) as usize * w + (-c0) as usize;
+                dst[to..to + geo.width()].copy_from_slice(&src[from..from + geo.width()]);
+            }
+        }
+        self.map = Some(grown);
+        // The field is rebuilt on the new geometry right after this insertion.
+        self.field = None;
+    }
+}
+
+impl SlamOptions {
+    /// The defaults for recorded logs, whose scans are sparse (the public CARMEN logs keep one every
+    /// half metre or so): every scan is searched, over ±0.5 m and ±30°.
+    pub fn for_logs() -> Self {
+        let defaults = Self::default();
+        Self {
+            resolution: 0.05,
+            local_accept_score: f64::INFINITY,
+            correlative: CorrelativeOptions {
+                linear_window: 0.5,
+                angular_window: 30f64.to_radians(),
+                ..defaults.correlative
+            },
+            ..defaults
+        }
+    }
+
+    /// The options a scenario's `[robots.slam]` table asks for (everything else at its default).
+    pub fn from_spec(spec: &crate::scenario::SlamSpec) -> Self {
+        let defaults = Self::default();
+        Self {
+            resolution: spec.resolution,
+            size: match spec.size_cells {
+                Some([width, height]) => MapSize::Fixed { width, height },
+                None => MapSize::Growing,
+            },
+            insert: InsertOptions {
+                no_return_clear_range: spec.no_return_clear_range,
+                ..defaults.insert
+            },
+            correlative: CorrelativeOptions {
+                linear_window: spec.search_window_m,
+                angular_window: spec.search_window_deg.to_radians(),
+                ..defaults.correlative
+            },
+            field_sigma_cells: spec.field_sigma_cells,
+            ..defaults
+        }
+    }
+}

@@ -1,0 +1,14 @@
+//! Per-robot grid SLAM: beam insertion into a log-odds grid, a likelihood field of the map, a
+//! correlative scan matcher with branch and bound (Olson 2009) and a Gauss–Newton refinement
+//! (as Hector SLAM), put together by [`GridSlam`]; and log replay (`mrmap slam`).
+
+pub mod correlative;
+pub mod field;
+pub mod gauss_newton;
+pub mod grid_slam;
+pub mod insert;
+
+pub use grid_slam::{
+    BeamLayout, GridSlam, MapSize, OdometryUncertainty, SlamOptions, TrajectoryPoint,
+};
+pub mod replay;

@@ -1,0 +1,261 @@
+//! `mrmap slam LOG`: grid SLAM on a recorded log, without the simulator. Reads mrmap scan logs
+//! (what `mrmap run` writes) and CARMEN logs, plain or gzip. With `--odom-noise` the log's poses are
+//! perturbed by the odometry motion model before SLAM sees them, so that the result can be measured
+//! against the log's own poses (which, in the "corrected" public logs, are reference poses).
+//!
+//! The map frame is the frame of the log's poses (its first pose is the first SLAM pose), so the
+//! SLAM trajectory and the log's poses compare directly.
+
+use super::{BeamLayout, GridSlam, SlamOptions};
+use crate::error::{Error, Result};
+use crate::grid::MapServerMap;
+use crate::io::atomic::StagedDir;
+use crate::io::{carmen, scan_log, trajectory_csv};
+use crate::pose::Pose2;
+use crate::scenario::OdometryNoise;
+use crate::score::{AbsoluteError, RelativeError, absolute_error, relative_error};
+use crate::sim::odometry::{decompose_motion, sample_motion};
+use rand::SeedableRng;
+use serde::Serialize;
+use std::io::BufRead;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// How to replay.
+#[derive(Debug, Clone)]
+pub struct ReplayOptions {
+    /// Output directory (replaced when the replay succeeds).
+    pub out: PathBuf,
+    /// Which robot of a multi-robot mrmap log; default the first.
+    pub robot: Option<String>,
+    /// Perturb the log's poses with this motion-model noise.
+    pub odom_noise: Option<OdometryNoise>,
+    /// Seed of the perturbation.
+    pub seed: u64,
+    /// SLAM options (resolution and the rest).
+    pub slam: SlamOptions,
+    /// Readings at or beyond this are no return (m); default the log's (mrmap, ROBOTLASER1) or
+    /// 81.8 m (FLASER: the SICK LMS's 81.83 m means no return).
+    pub max_range: Option<f64>,
+}
+
+/// A log in the form SLAM takes.
+#[derive(Debug, Clone)]
+pub struct Recording {
+    /// `mrmap` or `carmen`.
+    pub format: &'static str,
+    /// The robot replayed.
+    pub robot: String,
+    /// The beams.
+    pub layout: BeamLayout,
+    /// (time, pose, ranges) per scan.
+    pub scans: Vec<(f64, Pose2, Vec<f32>)>,
+}
+
+/// `slam.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct ReplayReport {
+    /// The log read.
+    pub log: String,
+    /// `mrmap` or `carmen`.
+    pub format: &'static str,
+    /// The robot replayed.
+    pub robot: String,
+    /// Scans processed.
+    pub scans: usize,
+    /// Motion-model noise added to the log's poses, as [α1, α2, α3, α4].
+    pub odom_noise: Option<[f64; 4]>,
+    /// Seed of that noise.
+    pub seed: u64,
+    /// Map cell size (m).
+    pub resolution: f64,
+    /// Map size (cells).
+    pub map_width: usize,
+    /// Map size (cells).
+    pub map_height: usize,
+    /// Wall-clock seconds of SLAM.
+    pub wall_seconds: f64,
+    /// Mean milliseconds per scan.
+    pub ms_per_scan: f64,
+    /// SLAM poses against the log's poses.
+    pub ate: Option<AbsoluteError>,
+    /// RPE over 1 m of travel (Kümmerle et al. 2009), SLAM against the log's poses.
+    pub rpe_1m: Option<RelativeError>,
+    /// The (perturbed) odometry SLAM was given, against the log's poses.
+    pub odometry_ate: Option<AbsoluteError>,
+    /// Its RPE over 1 m.
+    pub odometry_rpe_1m: Option<RelativeError>,
+}
+
+/// Reads a log of either format.
+pub fn read_recording(
+    path: &Path,
+    robot: Option<&str>,
+    max_range: Option<f64>,
+) -> Result<Recording> {
+    let mut input = carmen::open_maybe_gzip(path)?;
+    let is_mrmap = {
+        let head = input
+            .fill_buf()
+            .map_err(|e| Error::bad_input(path, format!("cannot read: {e}")))?;
+        head.starts_with(scan_log::HEADER.as_bytes())
+    };
+    let rec = if is_mrmap {
+        let log = scan_log::parse(path, input)?;
+        let index = match robot {
+            None => 0,
+            Some(name) => log
+                .lidars
+                .iter()
+                .position(|l| l.robot == name)
+                .ok_or_else(|| {
+                    let names: Vec<&str> = log.lidars.iter().map(|l| l.robot.as_str()).collect();
+                    Error::bad_input(
+                        path,
+                        format!(
+                            "no robot `{name}` in this log (it has {})",
+                            names.join(", ")
+                        ),
+                    )
+                })?,
+        };
+        let Some(lidar) = log.lidars.get(index) else {
+            return Err(Error::bad_input(
+                path,
+                "no LIDAR line: the log holds no laser",
+            ));
+        };
+        Recording {
+            format: "mrmap",
+            robot: lidar.robot.clone(),
+            layout: BeamLayout {
+                first_bearing: lidar.first_bearing,
+                increment: lidar.increment,
+                max_range: max_range.unwrap_or(lidar.max_range),
+            },
+            scans: log
+                .scans
+                .into_iter()
+                .filter(|s| s.robot == index)
+                .map(|s| (s.time, s.odometry, s.ranges))
+                .collect(),
+        }
+    } else {
+        if robot.is_some() {
+            return Err(Error::bad_input(
+                path,
+                "--robot: a CARMEN log holds one robot",
+            ));
+        }
+        let log = carmen::parse(path, input)?;
+        let Some(first) = log.scans.first() else {
+            return Err(Error::bad_input(
+                path,
+                "no laser lines (FLASER or ROBOTLASER1): nothing to map",
+            ));
+        };
+        let (beams, first_bearing, increment) =
+            (first.ranges.len(), first.first_bearing, first.increment);
+        let max_range = max_range.or(first.max_range).unwrap_or(81.8);
+        for s in &log.scans {
+            if s.ranges.len() != beams
+                || s.increment != increment
+                || s.first_bearing != first_bearing
+            {
+                return Err(Error::bad_input(
+                    path,
+                    format!(
+                        "line {}: {} beams from {:.4} rad by {:.6}, but the first laser line has {beams} from {first_bearing:.4} by {increment:.6}",
+                        s.line,
+                        s.ranges.len(),
+                        s.first_bearing,
+                        s.increment
+                    ),
+                ));
+            }
+        }
+        Recording {
+            format: "carmen",
+            robot: "robot".into(),
+            layout: BeamLayout {
+                first_bearing,
+                increment,
+                max_range,
+            },
+            scans: log
+                .scans
+                .into_iter()
+                .map(|s| (s.time, s.laser_pose, s.ranges))
+                .collect(),
+        }
+    };
+    if rec.scans.is_empty() {
+        return Err(Error::bad_input(
+            path,
+            format!("no scans of `{}`", rec.robot),
+        ));
+    }
+    Ok(rec)
+}
+
+/// The log's poses perturbed by the motion model, starting from the first pose.
+pub fn perturb(poses: &[Pose2], noise: &OdometryNoise, seed: u64) -> Vec<Pose2> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut out = Vec::with_capacity(poses.len());
+    for (k, p) in poses.iter().enumerate() {
+        if k == 0 {
+            out.push(*p);
+            continue;
+        }
+        let (r1, t, r2) = decompose_motion(&poses[k - 1], p);
+        let next = out[k - 1] * sample_motion(noise, &mut rng, r1, t, r2);
+        out.push(next);
+    }
+    out
+}
+
+/// Runs SLAM over `log` and writes `map.yaml` + image, `trajectory.csv` and `slam.json` into
+/// `opts.out`.
+pub fn replay(log: &Path, opts: &ReplayOptions) -> Result<ReplayReport> {
+    let rec = read_recording(log, opts.robot.as_deref(), opts.max_range)?;
+    let reference: Vec<Pose2> = rec.scans.iter().map(|s| s.1).collect();
+    let odometry = match &opts.odom_noise {
+        Some(n) => perturb(&reference, n, opts.seed),
+        None => reference.clone(),
+    };
+    let staged = StagedDir::new(&opts.out, "slam.json")?;
+    let started = Instant::now();
+    let mut slam = GridSlam::new(opts.slam, rec.layout);
+    for ((time, _, ranges), odo) in rec.scans.iter().zip(&odometry) {
+        slam.process(*time, odo, ranges, None);
+    }
+    let wall_seconds = started.elapsed().as_secs_f64();
+    let map = slam.map().expect("at least one scan was processed");
+    MapServerMap::from_occupancy(map).save(&staged.path("map.yaml")?, None)?;
+    trajectory_csv::write(&staged.path("trajectory.csv")?, slam.trajectory())?;
+    let estimate: Vec<Pose2> = slam.trajectory().iter().map(|p| p.pose).collect();
+    let report = ReplayReport {
+        log: log.display().to_string(),
+        format: rec.format,
+        robot: rec.robot.clone(),
+        scans: rec.scans.len(),
+        odom_noise: opts
+            .odom_noise
+            .map(|n| [n.alpha1, n.alpha2, n.alpha3, n.alpha4]),
+        seed: opts.seed,
+        resolution: map.geometry().resolution(),
+        map_width: map.geometry().width(),
+        map_height: map.geometry().height(),
+        wall_seconds,
+        ms_per_scan: 1e3 * wall_seconds / rec.scans.len() as f64,
+        ate: absolute_error(&estimate, &reference),
+        rpe_1m: relative_error(&estimate, &reference, 1.0),
+        odometry_ate: absolute_error(&odometry, &reference),
+        odometry_rpe_1m: relative_error(&odometry, &reference, 1.0),
+    };
+    let json = serde_json::to_string_pretty(&report).expect("report serialises");
+    let path = staged.path("slam.json")?;
+    std::fs::write(&path, json + "\n").map_err(|e| Error::output(&path, e))?;
+    staged.commit()?;
+    Ok(report)
+}

@@ -1,0 +1,188 @@
+//! Grid SLAM end to end: the shipped classroom scenario (trajectory error and map quality against
+//! the truth, over several seeds), the Intel CARMEN log with perturbed odometry (relative pose
+//! error against the log's poses), and `mrmap slam`'s handling of bad logs.
+
+mod testenv;
+
+use mrmap::io::trajectory_csv;
+use mrmap::run::{RunOptions, run};
+use mrmap::scenario::{OdometryNoise, builtin};
+use mrmap::slam::SlamOptions;
+use mrmap::slam::replay::{ReplayOptions, replay};
+use std::path::{Path, PathBuf};
+use testenv::TestEnv;
+
+#[test]
+fn classroom_three_robots_track_their_poses_and_map_the_walls() {
+    let env = TestEnv::new();
+    for seed in [3, 21] {
+        let scenario = builtin::builtin("classroom-three").unwrap().unwrap();
+        let out = env.path().join(format!("run-{seed}"));
+        let opts = RunOptions {
+            out: out.clone(),
+            seed: Some(seed),
+            duration: None,
+            progress: false,
+        };
+        let report = run(scenario, &opts).unwrap();
+        for r in &report.robots {
+            let ate = r.slam.ate.unwrap().rmse_m;
+            let odometry = r.slam.odometry_ate.unwrap().rmse_m;
+            let f1 = r.map.occupied_tol1.f1;
+            assert!(ate <= 0.05, "seed {seed} {}: ATE {ate:.3} m", r.name);
+            assert!(
+                ate <= odometry / 3.0,
+                "seed {seed} {}: ATE {ate:.3} m vs odometry {odometry:.3} m",
+                r.name
+            );
+            assert!(
+                f1 >= 0.9,
+                "seed {seed} {}: occupied F1 (1 cell) {f1:.3}",
+                r.name
+            );
+            // The outputs are there and read back: the seed's 544 × 544 map at 0.04 m.
+            let dir = out.join("robots").join(&r.name);
+            let map = mrmap::grid::MapServerMap::load(&dir.join("map.yaml")).unwrap();
+            assert_eq!((map.geometry.width(), map.geometry.height()), (544, 544));
+            assert_eq!(map.geometry.resolution(), 0.04);
+            let rows = trajectory_csv::read(&dir.join("trajectory.csv")).unwrap();
+            assert_eq!(rows.len() as u64, r.scans);
+            assert_eq!(rows[0].1, 0.0, "the map frame is the start pose");
+        }
+    }
+}
+
+fn intel() -> Option<PathBuf> {
+    let p =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/laser/intel-corrected.log.gz");
+    p.exists().then_some(p)
+}
+
+#[test]
+fn intel_log_with_perturbed_odometry_beats_gmappings_relative_error() {
+    let Some(log) = intel() else {
+        eprintln!("shared data missing: skipped");
+        return;
+    };
+    let env = TestEnv::new();
+    // Odometry noise of about 7° and 0.17 m per metre on this log (its scans are ~0.5 m apart).
+    let noise = OdometryNoise {
+        alpha1: 0.005,
+        alpha2: 0.001,
+        alpha3: 0.005,
+        alpha4: 0.001,
+    };
+    for seed in [1, 2, 3] {
+        let opts = ReplayOptions {
+            out: env.path().join(format!("intel-{seed}")),
+            robot: None,
+            odom_noise: Some(noise),
+            seed,
+            slam: SlamOptions::for_logs(),
+            max_range: None,
+        };
+        let r = replay(&log, &opts).unwrap();
+        let rpe = r.rpe_1m.unwrap();
+        let odometry = r.odometry_rpe_1m.unwrap();
+        assert!(rpe.pairs > 300);
+        assert!(
+            rpe.mean_translation_m <= 0.07,
+            "seed {seed}: RPE {:.3} m (odometry {:.3} m)",
+            rpe.mean_translation_m,
+            odometry.mean_translation_m
+        );
+        assert!(rpe.mean_translation_m < odometry.mean_translation_m / 2.0);
+        assert!(opts.out.join("map.yaml").exists() && opts.out.join("slam.json").exists());
+    }
+}
+
+#[test]
+fn slam_replays_the_scan_log_that_run_wrote() {
+    let env = TestEnv::new();
+    let r = env.run(&[
+        "run",
+        "arena1-two",
+        "--out",
+        "sim",
+        "-q",
+        "--duration",
+        "20",
+    ]);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    let r = env.run(&[
+        "slam",
+        "sim/scans.log",
+        "--out",
+        "replayed",
+        "--robot",
+        "robot_0",
+        "--resolution",
+        "0.02",
+    ]);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    assert!(r.stdout.contains("mrmap log"), "{}", r.stdout);
+    let rows = trajectory_csv::read(&env.path().join("replayed/trajectory.csv")).unwrap();
+    assert_eq!(rows.len(), 200, "20 s of a 10 Hz laser");
+    // Timestamps come from the log.
+    assert!((rows[10].0 - 1.0).abs() < 1e-9);
+    let map = mrmap::grid::MapServerMap::load(&env.path().join("replayed/map.yaml")).unwrap();
+    assert_eq!(map.geometry.resolution(), 0.02);
+}
+
+#[test]
+fn bad_logs_get_a_clear_error_and_exit_code_2() {
+    let env = TestEnv::new();
+    let good = "FLASER 3 1 2 3 0 0 0 0 0 0 1.0 h 1.0\n";
+    let cases: Vec<(&str, String, &str)> = vec![
+        (
+            "no-laser.log",
+            "ODOM 0 0 0 0 0 0 1 h 1\n".into(),
+            "no laser lines",
+        ),
+        (
+            "bad-line.log",
+            format!("{good}FLASER 3 1 2 x 0 0 0 0 0 0 2 h 2\n"),
+            "line 2",
+        ),
+        (
+            "backwards.log",
+            format!("{good}FLASER 3 1 2 3 0 0 0 0 0 0 -5 h -5\n"),
+            "goes back",
+        ),
+        (
+            "mismatch.log",
+            format!("{good}FLASER 4 1 2 3 4 0 0 0 0 0 0 2 h 2\n"),
+            "line 2: 4 beams",
+        ),
+        ("binary.log", "\u{0}\u{1}\u{2}garbage".into(), "binary.log"),
+        (
+            "mrmap.log",
+            "# mrmap scan log 1\nLIDAR a 3 -1 1 8\nSCAN a 0 0 0 0 1 2\n".into(),
+            "line 3",
+        ),
+    ];
+    for (name, text, expected) in &cases {
+        env.write(name, text);
+        let r = env.run(&["slam", name, "--out", "o"]);
+        assert_eq!(r.code, 2, "{name}: {}", r.stderr);
+        assert!(
+            r.stderr.contains(expected) && r.stderr.contains(name),
+            "{name}: {}",
+            r.stderr
+        );
+        assert!(!env.path().join("o").exists(), "{name}: output written");
+    }
+    let r = env.run(&["slam", "missing.log"]);
+    assert_eq!(r.code, 2);
+    assert!(r.stderr.contains("missing.log"));
+    env.write("ok.log", good);
+    for flag in [
+        ["--odom-noise", "1,2"],
+        ["--odom-noise", "1,2,x,4"],
+        ["--resolution", "0"],
+    ] {
+        let r = env.run(&["slam", "ok.log", flag[0], flag[1]]);
+        assert_eq!(r.code, 2, "{flag:?}: {}", r.stderr);
+        assert!(r.stderr.contains(flag[0]), "{}", r.stderr);
+    }
+}
