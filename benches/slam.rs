@@ -69,6 +69,22 @@ fn per_scan(c: &mut Criterion) {
                 b.iter(|| black_box(replay(&rec, options)))
             });
         }
+        // Every scan through the correlative search (what `mrmap slam` does on sparse logs).
+        let always = SlamOptions {
+            local_accept_score: f64::INFINITY,
+            size: MapSize::Fixed {
+                width: 544,
+                height: 544,
+            },
+            ..SlamOptions::default()
+        };
+        let id = format!(
+            "{beams}beams_0.04m_544cells_always_search_{}scans",
+            rec.scans.len()
+        );
+        group.bench_function(BenchmarkId::from_parameter(id), |b| {
+            b.iter(|| black_box(replay(&rec, always)))
+        });
         let id = format!("{beams}beams_0.04m_growing_{}scans", rec.scans.len());
         group.bench_function(BenchmarkId::from_parameter(id), |b| {
             b.iter(|| black_box(replay(&rec, SlamOptions::default())))

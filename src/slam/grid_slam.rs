@@ -476,3 +476,110 @@ impl SlamOptions {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::CellState;
+    use crate::scenario::LidarSpec;
+    use crate::sim::lidar::Lidar;
+    use crate::world::{RayCaster, drawing::Canvas};
+
+    /// A 12 × 6 m hall with pillars, a 360° laser, and scans along a straight drive.
+    fn drive(
+        slam: &mut GridSlam,
+        ignore: Option<&dyn Fn(usize, f64) -> bool>,
+    ) -> (Vec<Pose2>, crate::world::World) {
+        let mut c = Canvas::new(12.0, 6.0, 0.02);
+        c.border(0.1);
+        for k in 0..5 {
+            c.rect(1.5 + 2.0 * k as f64, 2.8, 1.8 + 2.0 * k as f64, 3.2);
+        }
+        let world = c.into_world();
+        let caster = RayCaster::new(&world);
+        let spec = LidarSpec {
+            beams: 360,
+            fov: std::f64::consts::TAU,
+            ..LidarSpec::default()
+        };
+        let lidar = Lidar::new(spec, 1, 0);
+        let start = pose(1.0, 1.5, 0.0);
+        let mut truths = Vec::new();
+        for k in 0..100 {
+            let truth = pose(1.0 + 0.1 * k as f64, 1.5, 0.0);
+            let ranges = lidar.exact_ranges(&caster, &truth, &[]);
+            let mask: Option<Vec<bool>> =
+                ignore.map(|f| (0..ranges.len()).map(|i| f(i, ranges[i] as f64)).collect());
+            // Odometry exact: the map frame is the start pose.
+            let odometry = start.inverse() * truth;
+            slam.process(k as f64 * 0.1, &odometry, &ranges, mask.as_deref());
+            truths.push(odometry);
+        }
+        (truths, world)
+    }
+
+    fn layout() -> BeamLayout {
+        let spec = LidarSpec {
+            beams: 360,
+            fov: std::f64::consts::TAU,
+            ..LidarSpec::default()
+        };
+        let (first_bearing, increment) = spec.beam_angles();
+        BeamLayout {
+            first_bearing,
+            increment,
+            max_range: spec.max_range,
+        }
+    }
+
+    #[test]
+    fn a_growing_map_grows_without_moving_old_cells() {
+        let mut slam = GridSlam::new(SlamOptions::default(), layout());
+        let (truths, _) = drive(&mut slam, None);
+        let map = slam.map().unwrap();
+        let (ex, ey) = map.geometry().extent();
+        // The hall is 12 × 6 m; the robot starts 1 m from the left wall, so the map reaches at
+        // least 11 m to the right of it.
+        assert!(ex >= 12.0 && ey >= 6.0, "{ex} × {ey}");
+        let (ox, _, _) = xy_theta(map.geometry().origin());
+        assert!(ox <= -1.0);
+        // The origin moved by whole cells.
+        let cells = ox / map.geometry().resolution();
+        assert!((cells - cells.round()).abs() < 1e-6);
+        for (p, t) in slam.trajectory().iter().zip(&truths) {
+            assert!((p.pose.translation.vector - t.translation.vector).norm() < 0.03);
+        }
+    }
+
+    #[test]
+    fn masked_beams_leave_no_trace() {
+        let options = SlamOptions {
+            size: MapSize::Fixed {
+                width: 400,
+                height: 400,
+            },
+            ..SlamOptions::default()
+        };
+        let mut full = GridSlam::new(options, layout());
+        drive(&mut full, None);
+        let mut masked = GridSlam::new(options, layout());
+        // Leave out every beam pointing into the upper half (bearings 0…π).
+        let upper = |i: usize, _r: f64| i >= 180;
+        drive(&mut masked, Some(&upper));
+        let occupied_above = |s: &GridSlam| {
+            let m = s.map().unwrap();
+            let g = m.geometry();
+            (0..g.len())
+                .filter(|&i| m.state(i) == CellState::Occupied)
+                .filter(|&i| {
+                    let (c, r) = g.col_row(i);
+                    g.cell_center(c, r).y > 0.3
+                })
+                .count()
+        };
+        assert!(occupied_above(&full) > 300);
+        assert_eq!(occupied_above(&masked), 0);
+        let g = full.map().unwrap().geometry();
+        assert_eq!((g.width(), g.height()), (400, 400));
+    }
+}
