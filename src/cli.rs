@@ -55,4 +55,52 @@ pub enum Command {
         #[arg(long)]
         max_range: Option<f64>,
     },
+    /// Measure the merge engine on pairs of views with a known answer (the evaluation harness).
+    EvaluateMerge {
+        /// Pairs per source, overlap band and scale.
+        #[arg(long, default_value_t = 3)]
+        per_band: usize,
+        /// Pairs of different places per source.
+        #[arg(long, default_value_t = 8)]
+        different: usize,
+        /// Seed of the cases.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Folder of shared maps (cave.png, willow-full.pgm, …); default ../shared/data/maps if present.
+        #[arg(long)]
+        data: Option<PathBuf>,
+        /// Write every case and the summary as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// Align and merge map_server maps (YAML + PGM/PNG) into one, in the first map's frame.
+    Merge {
+        /// The maps (two or more); the first is the reference frame.
+        #[arg(required = true, num_args = 2..)]
+        maps: Vec<PathBuf>,
+        /// The merged map's YAML (its image is written beside it).
+        #[arg(long)]
+        out: PathBuf,
+        /// Write the report (transforms, pairs, hypotheses) as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Cell size of the merged map (m); default the finest input's.
+        #[arg(long)]
+        resolution: Option<f64>,
+        /// How overlapping cells combine.
+        #[arg(long, value_enum, default_value_t = Rule::Max)]
+        rule: Rule,
+        /// Refuse inputs larger than this many cells.
+        #[arg(long, default_value_t = mrmap::merge::command::DEFAULT_MAX_CELLS)]
+        max_cells: usize,
+    },
+}
+
+/// Fusion rules on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Rule {
+    /// Occupied over free over unknown (occupancy_grid_utils, m-explore).
+    Max,
+    /// Bayesian: log-odds add up.
+    Logodds,
 }

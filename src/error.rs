@@ -15,7 +15,7 @@ pub enum Error {
         message: String,
     },
     /// Writing an output failed (disk full, permissions, ...).
-    #[error("cannot write {}: {source}", .path.display())]
+    #[error("cannot write {}", .path.display())]
     Output {
         /// The output path.
         path: PathBuf,

@@ -101,7 +101,150 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             print_slam(&replay(&log, &opts)?, &opts.out);
             Ok(ExitCode::SUCCESS)
         }
+        Some(Command::Merge {
+            maps,
+            out,
+            json,
+            resolution,
+            rule,
+            max_cells,
+        }) => {
+            use mrmap::merge::FusionRule;
+            use mrmap::merge::command::{MergeOptions, merge_files};
+            let opts = MergeOptions {
+                out,
+                json,
+                resolution,
+                rule: match rule {
+                    cli::Rule::Max => FusionRule::Max,
+                    cli::Rule::Logodds => FusionRule::LogOdds,
+                },
+                max_cells,
+                align: mrmap::merge::AlignOptions::default(),
+            };
+            let report = merge_files(&maps, &opts)?;
+            print_merge(&report);
+            Ok(if report.all_merged() {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(3)
+            })
+        }
+        Some(Command::EvaluateMerge {
+            per_band,
+            different,
+            seed,
+            data,
+            json,
+        }) => {
+            evaluate_merge(per_band, different, seed, data, json)?;
+            Ok(ExitCode::SUCCESS)
+        }
     }
+}
+
+fn print_merge(r: &mrmap::merge::command::MergeReport) {
+    println!(
+        "{:<5} {:<40} {:>6} {:>9} {:>9} {:>8} {:>10} {:>8}",
+        "index", "file", "merged", "x", "y", "theta", "acceptance", "overlap"
+    );
+    let num = |v: Option<f64>, d: usize| v.map_or("-".into(), |v| format!("{v:.d$}"));
+    for t in &r.transforms {
+        println!(
+            "{:<5} {:<40} {:>6} {:>9} {:>9} {:>8} {:>10} {:>8}",
+            t.index,
+            t.file,
+            if t.merged { "yes" } else { "no" },
+            num(t.x, 3),
+            num(t.y, 3),
+            num(t.theta, 4),
+            num(t.acceptance, 3),
+            t.overlap_cells.map_or("-".into(), |c| c.to_string())
+        );
+        if let Some(reason) = &t.reason {
+            println!("      {reason}");
+        }
+    }
+    for l in r.loops.iter().filter(|l| !l.consistent) {
+        println!(
+            "loop {}-{} inconsistent: {:.3} m, {:.2}°",
+            l.a, l.b, l.translation_error_m, l.rotation_error_deg
+        );
+    }
+    println!(
+        "merged {} of {} maps into {} ({}×{} at {} m, rule {})",
+        r.merged,
+        r.transforms.len(),
+        r.output,
+        r.width,
+        r.height,
+        r.resolution,
+        r.rule
+    );
+}
+
+fn evaluate_merge(
+    per_band: usize,
+    different: usize,
+    seed: u64,
+    data: Option<PathBuf>,
+    json: Option<PathBuf>,
+) -> anyhow::Result<()> {
+    use mrmap::merge::AlignOptions;
+    use mrmap::merge::evaluation::{cases, run_case, standard_sources, summarise};
+    let data = data.or_else(|| {
+        let d = PathBuf::from("../shared/data/maps");
+        d.is_dir().then_some(d)
+    });
+    if let Some(d) = &data
+        && !d.is_dir()
+    {
+        return Err(mrmap::Error::bad_input(d, "not a folder").into());
+    }
+    let sources = standard_sources(data.as_deref());
+    let names: Vec<&str> = sources.iter().map(|s| s.name.as_str()).collect();
+    eprintln!("sources: {}", names.join(", "));
+    let all = cases(&sources, per_band, different, seed);
+    let bar = indicatif::ProgressBar::new(all.len() as u64);
+    let options = AlignOptions::default();
+    let results: Vec<_> = all
+        .iter()
+        .map(|c| {
+            bar.inc(1);
+            run_case(c, &options)
+        })
+        .collect();
+    bar.finish_and_clear();
+    let summary = summarise(&results);
+    println!(
+        "{:<34} {:>5} {:>7} {:>5} {:>7} {:>7} {:>9}",
+        "band", "cases", "success", "wrong", "refused", "rate", "median ms"
+    );
+    for s in &summary {
+        println!(
+            "{:<34} {:>5} {:>7} {:>5} {:>7} {:>6.1}% {:>9.1}",
+            s.band,
+            s.cases,
+            s.success,
+            s.wrong,
+            s.refused,
+            100.0 * s.rate,
+            s.median_ms
+        );
+    }
+    let wrong = results
+        .iter()
+        .filter(|r| r.outcome == mrmap::merge::evaluation::Outcome::WrongMerge)
+        .count();
+    println!("{} cases, {wrong} wrong merges", results.len());
+    if let Some(path) = json {
+        let text = serde_json::to_string_pretty(&serde_json::json!({
+            "summary": summary,
+            "cases": results,
+        }))?;
+        mrmap::io::atomic::write_file_atomically(&path, (text + "\n").as_bytes())?;
+    }
+    Ok(())
 }
 
 fn parse_noise(text: &str) -> Result<OdometryNoise, mrmap::Error> {

@@ -57,6 +57,7 @@ pub struct CorrelativeMatcher {
     options: CorrelativeOptions,
 }
 
+#[derive(Clone, Copy)]
 struct Candidate {
     rotation: usize,
     dx: i32,
@@ -87,8 +88,24 @@ impl CorrelativeMatcher {
         prior: &Pose2,
         uncertainty: &MotionPrior,
     ) -> Option<Match> {
-        if points.is_empty() {
-            return None;
+        self.best_matches(field, points, prior, uncertainty, 1, 0)
+            .into_iter()
+            .next()
+    }
+
+    /// The `keep` best poses, best first, no two within `separation` cells of each other in
+    /// translation (the local maxima a map merger wants as distinct hypotheses).
+    pub fn best_matches(
+        &self,
+        field: &LikelihoodField,
+        points: &[Point2<f64>],
+        prior: &Pose2,
+        uncertainty: &MotionPrior,
+        keep: usize,
+        separation: i32,
+    ) -> Vec<Match> {
+        if points.is_empty() || keep == 0 {
+            return Vec::new();
         }
         let geometry = *field.geometry();
         let res = geometry.resolution();
@@ -176,15 +193,34 @@ impl CorrelativeMatcher {
         // Lowest first, so the best is popped first.
         roots.sort_by(|a, b| a.score.total_cmp(&b.score));
         stack.extend(roots.into_iter().map(|c| (depth, c)));
-        let mut best_score = 0.0f32;
-        let mut best: Option<Candidate> = None;
+        // The kept leaves, best first; a node must beat the worst of them once they are full.
+        let mut kept: Vec<Candidate> = Vec::with_capacity(keep + 1);
         while let Some((k, c)) = stack.pop() {
-            if c.score <= best_score || c.fit < self.options.min_score as f32 {
+            let bar = if kept.len() == keep {
+                kept[keep - 1].score
+            } else {
+                0.0
+            };
+            if c.score <= bar || c.fit < self.options.min_score as f32 {
                 continue;
             }
             if k == 0 {
-                best_score = c.score;
-                best = Some(c);
+                let near = kept.iter().position(|o| {
+                    (o.dx - c.dx).abs() <= separation && (o.dy - c.dy).abs() <= separation
+                });
+                match near {
+                    Some(i) if kept[i].score >= c.score => {}
+                    Some(i) => {
+                        kept.remove(i);
+                        let at = kept.partition_point(|o| o.score >= c.score);
+                        kept.insert(at, c);
+                    }
+                    None => {
+                        let at = kept.partition_point(|o| o.score >= c.score);
+                        kept.insert(at, c);
+                        kept.truncate(keep);
+                    }
+                }
                 continue;
             }
             let half = 1i32 << (k - 1);
@@ -208,13 +244,15 @@ impl CorrelativeMatcher {
             children.sort_by(|a, b| a.score.total_cmp(&b.score));
             stack.extend(children.into_iter().map(|ch| (k - 1, ch)));
         }
-        best.map(|c| {
-            let theta = pth + (c.rotation as i32 - turns) as f64 * step;
-            Match {
-                pose: pose(px + c.dx as f64 * res, py + c.dy as f64 * res, theta),
-                score: c.fit as f64,
-            }
-        })
+        kept.into_iter()
+            .map(|c| {
+                let theta = pth + (c.rotation as i32 - turns) as f64 * step;
+                Match {
+                    pose: pose(px + c.dx as f64 * res, py + c.dy as f64 * res, theta),
+                    score: c.fit as f64,
+                }
+            })
+            .collect()
     }
 }
 

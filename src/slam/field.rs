@@ -18,6 +18,9 @@ pub struct LikelihoodField {
     stamped: Vec<bool>,
     /// Level 0 is the field itself; level k holds the maximum over blocks of 2^k × 2^k cells.
     levels: Vec<Level>,
+    /// When frozen: level k holds, for every cell (c, r) from −(2^k − 1), the maximum over
+    /// [c, c + 2^k) × [r, r + 2^k) (Cartographer's precomputation grids): one look-up per bound.
+    sliding: Option<Vec<Level>>,
 }
 
 #[derive(Debug, Clone)]
@@ -59,6 +62,7 @@ impl LikelihoodField {
             kernel,
             stamped: vec![false; geometry.len()],
             levels,
+            sliding: None,
         }
     }
 
@@ -140,6 +144,47 @@ impl LikelihoodField {
         }
     }
 
+    /// Sets every cell that `map` knows as free and that lies farther than about two kernel widths
+    /// from any wall to −`penalty`, and rebuilds the pyramid. Scores then count a point landing in
+    /// known free space against a pose (what map alignment needs: a wall of one map across the
+    /// other's free space contradicts it), while unknown space stays neutral. Incremental updates
+    /// are not possible after this.
+    pub fn penalise_free(&mut self, map: &OccupancyGrid, penalty: f32) {
+        assert_eq!(
+            map.geometry(),
+            &self.geometry,
+            "field and map share a geometry"
+        );
+        let far = (-2.0f64).exp() as f32;
+        let base = &mut self.levels[0].values;
+        for (i, v) in base.iter_mut().enumerate() {
+            if *v < far && map.state(i) == CellState::Free {
+                *v = -penalty;
+            }
+        }
+        self.sliding = None;
+        for k in 1..self.levels.len() {
+            let (lower, upper) = self.levels.split_at_mut(k);
+            let below = &lower[k - 1];
+            let level = &mut upper[0];
+            for r in 0..level.height {
+                for c in 0..level.width {
+                    let mut m = f32::NEG_INFINITY;
+                    for (dc, dr) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                        let (x, y) = (2 * c + dc, 2 * r + dr);
+                        // Cells past the edge read 0, so a block reaching past it holds 0 too.
+                        m = m.max(if x < below.width && y < below.height {
+                            below.values[y * below.width + x]
+                        } else {
+                            0.0
+                        });
+                    }
+                    level.values[r * level.width + c] = m;
+                }
+            }
+        }
+    }
+
     /// The field at cell (col, row), 0 outside.
     #[inline]
     pub fn at(&self, col: i32, row: i32) -> f32 {
@@ -150,11 +195,59 @@ impl LikelihoodField {
         level.values[row as usize * level.width + col as usize]
     }
 
+    /// Precomputes the exact window maxima of every level, for a field that will not change
+    /// again (map alignment searches one field many times); [`Self::bound`] then costs one look-up.
+    pub fn freeze(&mut self) {
+        let (w, h) = (self.geometry.width() as i64, self.geometry.height() as i64);
+        let mut levels: Vec<Level> = Vec::with_capacity(self.levels.len());
+        levels.push(self.levels[0].clone());
+        for k in 1..self.levels.len() {
+            let pad = (1i64 << k) - 1;
+            let half = 1i64 << (k - 1);
+            let (lw, lh) = ((w + pad) as usize, (h + pad) as usize);
+            let below = &levels[k - 1];
+            let below_pad = half - 1;
+            let get = |x: i64, y: i64| -> f32 {
+                let (i, j) = (x + below_pad, y + below_pad);
+                if i < 0 || j < 0 || i >= below.width as i64 || j >= below.height as i64 {
+                    0.0
+                } else {
+                    below.values[j as usize * below.width + i as usize]
+                }
+            };
+            let mut values = vec![0.0f32; lw * lh];
+            for j in 0..lh as i64 {
+                for i in 0..lw as i64 {
+                    let (x, y) = (i - pad, j - pad);
+                    values[j as usize * lw + i as usize] = get(x, y)
+                        .max(get(x + half, y))
+                        .max(get(x, y + half))
+                        .max(get(x + half, y + half));
+                }
+            }
+            levels.push(Level {
+                width: lw,
+                height: lh,
+                values,
+            });
+        }
+        self.sliding = Some(levels);
+    }
+
     /// An upper bound of the field over the cells (col..col + 2^k, row..row + 2^k).
     #[inline]
     pub fn bound(&self, k: usize, col: i32, row: i32) -> f32 {
         if k == 0 {
             return self.at(col, row);
+        }
+        if let Some(levels) = &self.sliding {
+            let level = &levels[k];
+            let pad = (1i32 << k) - 1;
+            let (i, j) = (col + pad, row + pad);
+            if i < 0 || j < 0 || i as usize >= level.width || j as usize >= level.height {
+                return 0.0;
+            }
+            return level.values[j as usize * level.width + i as usize];
         }
         let level = &self.levels[k];
         let span = (1i32 << k) - 1;
@@ -265,6 +358,50 @@ mod tests {
                         let b = field.bound(k, c, r);
                         assert!(b >= best, "bound {b} below {best} at level {k} ({c},{r})");
                     }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn penalised_free_space_keeps_bounds_upper_bounds() {
+        let map = random_map(8, 45, 33);
+        let mut field = LikelihoodField::of_map(&map, 1.0, 3);
+        field.penalise_free(&map, 0.5);
+        assert!((0..33).any(|r| (0..45).any(|c| field.at(c, r) == -0.5)));
+        for k in 1..=3 {
+            let span = 1 << k;
+            for r in -span..34 {
+                for c in -span..46 {
+                    let mut best = f32::NEG_INFINITY;
+                    for y in r..r + span {
+                        for x in c..c + span {
+                            best = best.max(field.at(x, y));
+                        }
+                    }
+                    assert!(field.bound(k, c, r) >= best);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn frozen_bounds_are_the_exact_window_maxima() {
+        let map = random_map(4, 41, 27);
+        let mut field = LikelihoodField::of_map(&map, 1.0, 4);
+        field.penalise_free(&map, 0.5);
+        field.freeze();
+        for k in 1..=4 {
+            let span = 1 << k;
+            for r in -span - 2..30 {
+                for c in -span - 2..44 {
+                    let mut best = f32::NEG_INFINITY;
+                    for y in r..r + span {
+                        for x in c..c + span {
+                            best = best.max(field.at(x, y));
+                        }
+                    }
+                    assert_eq!(field.bound(k, c, r), best, "level {k} at ({c}, {r})");
                 }
             }
         }

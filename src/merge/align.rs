@@ -1,0 +1,436 @@
+//! Pairwise alignment: the rigid transforms that place map B in map A's frame, found without any
+//! knowledge of the robots' poses, verified on the maps themselves.
+//!
+//! 1. Rotation candidates from the Hough spectra of both maps' walls (Carpin 2008), each with its
+//!    half-turn twin (a spectrum repeats every π).
+//! 2. For each, a correlative search over every translation that makes the maps overlap, on a
+//!    coarse likelihood field of A, by branch and bound (Olson 2009; the SLAM matcher with a
+//!    window the size of the maps), keeping a few distinct local maxima.
+//! 3. Each candidate refined on a field at the coarser input's resolution: a small correlative
+//!    search, then Gauss–Newton (sub-cell, sub-degree).
+//! 4. Verification on the grids: the Birk & Carpin acceptance index over the cells known in
+//!    both, the overlap area, and how much of B's wall inside A's known area lies on A's walls.
+//!    Thresholds are areas and lengths in metres, so they hold across resolutions.
+//!
+//! "No valid transform" is an answer: when nothing passes, or when two distinct transforms pass
+//! with nearly the same score (a symmetric or repetitive map), the pair is not merged.
+
+use super::acceptance::agreement;
+use super::hough;
+use crate::grid::resample::PlacedGrid;
+use crate::grid::{CellState, GridGeometry, OccupancyGrid};
+use crate::pose::{Pose2, angle_distance, normalize_angle, pose, xy_theta};
+use crate::slam::correlative::{CorrelativeMatcher, CorrelativeOptions, MotionPrior};
+use crate::slam::field::LikelihoodField;
+use crate::slam::gauss_newton::{GaussNewtonOptions, GaussNewtonRefiner};
+use nalgebra::Point2;
+use serde::Serialize;
+
+/// Settings of the aligner; the defaults are what the evaluation harness measured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AlignOptions {
+    /// Cell size of the global search (m); default max(0.1, 2.5 × the coarser input's).
+    pub coarse_resolution: Option<f64>,
+    /// Rotation peaks taken from the Hough spectra (each also tried turned by π). Default 6.
+    pub rotation_peaks: usize,
+    /// Local maxima kept per rotation. Default 4.
+    pub hypotheses_per_rotation: usize,
+    /// Candidates refined at full resolution. Default 20.
+    pub refined: usize,
+    /// Least acceptance index (agree / (agree + disagree)). Default 0.93.
+    pub min_acceptance: f64,
+    /// Least share of B's wall inside A's known area that lies on A's walls. Default 0.85.
+    pub min_wall_match: f64,
+    /// Least area known in both maps (m²). Default 2.
+    pub min_overlap_m2: f64,
+    /// Least length of matched wall (m). Default 3.
+    pub min_matched_wall_m: f64,
+    /// Least score (m of wall, net of contradictions: see [`Hypothesis::score`]). Default 8.
+    pub min_score_m: f64,
+    /// A second distinct valid transform scoring at least this share of the best makes the pair
+    /// ambiguous (not merged). Default 0.75.
+    pub ambiguity_ratio: f64,
+}
+
+impl Default for AlignOptions {
+    fn default() -> Self {
+        Self {
+            coarse_resolution: None,
+            rotation_peaks: 6,
+            hypotheses_per_rotation: 4,
+            refined: 20,
+            min_acceptance: 0.93,
+            min_wall_match: 0.85,
+            min_overlap_m2: 2.0,
+            min_matched_wall_m: 3.0,
+            min_score_m: 8.0,
+            ambiguity_ratio: 0.75,
+        }
+    }
+}
+
+/// One candidate transform with its verification figures.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Hypothesis {
+    /// Pose of B's frame in A's frame.
+    #[serde(skip)]
+    pub transform: Pose2,
+    /// x of the transform (m).
+    pub x: f64,
+    /// y of the transform (m).
+    pub y: f64,
+    /// θ of the transform (rad).
+    pub theta: f64,
+    /// Birk & Carpin acceptance index over the cells known in both.
+    pub acceptance: f64,
+    /// Cells known in both, counted at the coarser input's cell size.
+    pub overlap_cells: usize,
+    /// Area known in both (m²).
+    pub overlap_m2: f64,
+    /// Share of B's wall inside A's known area lying on A's walls.
+    pub wall_match: f64,
+    /// Length of B's wall lying on A's walls (m).
+    pub matched_wall_m: f64,
+    /// What ranks hypotheses: metres of B's wall on A's walls, less five times the metres of B's wall
+    /// inside A's known area that contradict it, times the acceptance index squared.
+    pub score: f64,
+    /// Passes every threshold.
+    pub valid: bool,
+}
+
+/// The verdict on a pair.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AlignStatus {
+    /// One transform passed, clearly better than any other.
+    Aligned,
+    /// Several distinct transforms passed with similar scores.
+    Ambiguous,
+    /// Nothing passed verification.
+    Rejected,
+}
+
+/// The result of aligning B to A.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Alignment {
+    /// The verdict.
+    pub status: AlignStatus,
+    /// Distinct hypotheses, best first.
+    pub hypotheses: Vec<Hypothesis>,
+    /// Why, in a sentence.
+    pub reason: String,
+}
+
+impl Alignment {
+    /// The accepted transform (pose of B's frame in A's frame), if any.
+    pub fn transform(&self) -> Option<Pose2> {
+        (self.status == AlignStatus::Aligned).then(|| self.hypotheses[0].transform)
+    }
+}
+
+/// A copy of `grid` on an axis-aligned grid of `resolution` in the grid's own frame, covering it
+/// (max rule: a wall one source cell thin survives).
+pub fn axis_aligned(grid: &OccupancyGrid, resolution: f64) -> OccupancyGrid {
+    let g = grid.geometry();
+    let (w, h) = g.extent();
+    let corners =
+        [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)].map(|(x, y)| g.origin() * Point2::new(x, y));
+    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    for c in corners {
+        (x0, y0, x1, y1) = (x0.min(c.x), y0.min(c.y), x1.max(c.x), y1.max(c.y));
+    }
+    let target = GridGeometry::new(
+        resolution,
+        pose(x0, y0, 0.0),
+        ((x1 - x0) / resolution - 1e-9).ceil().max(1.0) as usize,
+        ((y1 - y0) / resolution - 1e-9).ceil().max(1.0) as usize,
+    )
+    .expect("a positive resolution and finite corners");
+    let states = PlacedGrid::unmoved(grid).states_on(&target);
+    OccupancyGrid::from_states(target, &states)
+}
+
+/// Centres of the `resolution` cells holding at least one occupied cell of `grid` (its frame).
+pub fn wall_points(grid: &OccupancyGrid, resolution: f64) -> Vec<Point2<f64>> {
+    let g = grid.geometry();
+    let mut seen = std::collections::HashSet::new();
+    let mut out = Vec::new();
+    for i in 0..g.len() {
+        if grid.state(i) != CellState::Occupied {
+            continue;
+        }
+        let (c, r) = g.col_row(i);
+        let p = g.cell_center(c, r);
+        let key = (
+            (p.x / resolution).floor() as i64,
+            (p.y / resolution).floor() as i64,
+        );
+        if seen.insert(key) {
+            out.push(Point2::new(
+                (key.0 as f64 + 0.5) * resolution,
+                (key.1 as f64 + 0.5) * resolution,
+            ));
+        }
+    }
+    out
+}
+
+fn bounding_box(points: &[Point2<f64>]) -> (Point2<f64>, Point2<f64>) {
+    let mut lo = Point2::new(f64::MAX, f64::MAX);
+    let mut hi = Point2::new(f64::MIN, f64::MIN);
+    for p in points {
+        lo = Point2::new(lo.x.min(p.x), lo.y.min(p.y));
+        hi = Point2::new(hi.x.max(p.x), hi.y.max(p.y));
+    }
+    (lo, hi)
+}
+
+const SPECTRUM_BINS: usize = 180;
+/// Wall points the global search uses at most.
+const MAX_SEARCH_POINTS: usize = 300;
+/// Levels of the coarse field's pyramid at most (blocks of 2^8 cells: 25 m at 0.1 m).
+const MAX_DEPTH: usize = 8;
+/// How many metres of matched wall a metre of contradicting wall cancels in a hypothesis' score:
+/// an alias of a symmetric map matches most walls too, but not all.
+const CONTRADICTION_WEIGHT: f64 = 5.0;
+/// What a wall point of B costs where A knows free space, against 1 for a point on A's wall.
+const FREE_PENALTY: f32 = 0.5;
+const NO_PRIOR: MotionPrior = MotionPrior {
+    sigma_m: 1e9,
+    sigma_rad: 1e9,
+};
+
+/// Aligns `b` to `a`. `hint`, a guess of the pose of B's frame in A's frame (a rendezvous), is
+/// searched around and verified like any other candidate. Both maps need walls; callers check.
+pub fn align(
+    a: &OccupancyGrid,
+    b: &OccupancyGrid,
+    options: &AlignOptions,
+    hint: Option<Pose2>,
+) -> Alignment {
+    let fine = a.geometry().resolution().max(b.geometry().resolution());
+    let coarse = options.coarse_resolution.unwrap_or((2.5 * fine).max(0.1));
+    let a_coarse = axis_aligned(a, coarse);
+    let a_fine = axis_aligned(a, fine);
+    // Both at the coarser input's cell size, so that the acceptance index compares like with like.
+    let b_fine = axis_aligned(b, fine);
+    let pa = wall_points(&a_coarse, coarse);
+    let pb_coarse = wall_points(b, coarse);
+    let pb_fine = wall_points(b, fine);
+    if pa.len() < 3 || pb_coarse.len() < 3 {
+        return Alignment {
+            status: AlignStatus::Rejected,
+            hypotheses: Vec::new(),
+            reason: "a map has almost no walls to align".into(),
+        };
+    }
+    let (a_lo, a_hi) = bounding_box(&pa);
+    let (b_lo, b_hi) = bounding_box(&pb_coarse);
+    let a_centre = Point2::from((a_lo.coords + a_hi.coords) / 2.0);
+    let b_centre = Point2::from((b_lo.coords + b_hi.coords) / 2.0);
+    // Any overlap at all keeps the centres within half the summed diagonals.
+    let reach = ((a_hi - a_lo).norm() + (b_hi - b_lo).norm()) / 2.0 + coarse;
+    let window_cells = (reach / coarse).ceil() as usize;
+    let depth = (usize::BITS - (2 * window_cells + 1).leading_zeros()) as usize;
+    let mut field_coarse = LikelihoodField::of_map(&a_coarse, 1.0, depth.min(MAX_DEPTH));
+    field_coarse.penalise_free(&a_coarse, FREE_PENALTY);
+    field_coarse.freeze();
+    let field_fine = LikelihoodField::of_map(&a_fine, 1.5, 3);
+    let stride_fine = pb_fine.len().div_ceil(MAX_SEARCH_POINTS);
+    let pb_fine_search: Vec<Point2<f64>> = pb_fine.iter().step_by(stride_fine).copied().collect();
+    // The last refinement runs on the finer input's cells (the same kernel width in metres), with
+    // every wall cell of B: the coarser map's cells quantise, but their mean does not.
+    let finest = a.geometry().resolution().min(b.geometry().resolution());
+    let (a_native, field_native, pb_native) = if finest < fine {
+        let grid = axis_aligned(a, finest);
+        let field = LikelihoodField::of_map(&grid, 1.5 * fine / finest, 0);
+        (
+            Some(grid),
+            Some(field),
+            wall_points(b, b.geometry().resolution()),
+        )
+    } else {
+        (None, None, Vec::new())
+    };
+    drop(a_native);
+
+    // Rotations: the spectra's peaks and their half-turn twins, and the hint's.
+    let centred = |p: &[Point2<f64>], c: Point2<f64>| -> Vec<Point2<f64>> {
+        p.iter().map(|q| Point2::from(q - c)).collect()
+    };
+    let sa = hough::spectrum(&centred(&pa, a_centre), SPECTRUM_BINS, coarse);
+    let sb = hough::spectrum(&centred(&pb_coarse, b_centre), SPECTRUM_BINS, coarse);
+    let mut rotations: Vec<f64> = hough::rotation_candidates(&sa, &sb, options.rotation_peaks)
+        .into_iter()
+        .flat_map(|(phi, _)| [phi, phi + std::f64::consts::PI])
+        .collect();
+    if let Some(h) = hint {
+        rotations.insert(0, xy_theta(&h).2);
+    }
+    let bin = std::f64::consts::PI / SPECTRUM_BINS as f64;
+
+    let global = CorrelativeMatcher::new(CorrelativeOptions {
+        linear_window: reach,
+        angular_window: bin / 2.0,
+        min_score: 0.0,
+    });
+    // The global search's cost grows with the points; an even subset keeps its shape.
+    let stride = pb_coarse.len().div_ceil(MAX_SEARCH_POINTS);
+    let pb_search: Vec<Point2<f64>> = pb_coarse.iter().step_by(stride).copied().collect();
+    let mut coarse_hits = Vec::new();
+    for &phi in &rotations {
+        let (s, c) = phi.sin_cos();
+        let rotated = Point2::new(
+            c * b_centre.x - s * b_centre.y,
+            s * b_centre.x + c * b_centre.y,
+        );
+        let prior = pose(a_centre.x - rotated.x, a_centre.y - rotated.y, phi);
+        let separation = (1.0 / coarse).ceil() as i32;
+        coarse_hits.extend(global.best_matches(
+            &field_coarse,
+            &pb_search,
+            &prior,
+            &NO_PRIOR,
+            options.hypotheses_per_rotation,
+            separation,
+        ));
+    }
+    if let Some(h) = hint {
+        let near = CorrelativeMatcher::new(CorrelativeOptions {
+            linear_window: 1.0,
+            angular_window: 5f64.to_radians(),
+            min_score: 0.0,
+        });
+        coarse_hits.extend(near.best_match(&field_coarse, &pb_coarse, &h, &NO_PRIOR));
+    }
+    coarse_hits.sort_by(|x, y| y.score.total_cmp(&x.score));
+    coarse_hits.truncate(options.refined);
+
+    let local = CorrelativeMatcher::new(CorrelativeOptions {
+        linear_window: 2.0 * coarse,
+        angular_window: 3.0 * bin,
+        min_score: 0.0,
+    });
+    let refiner = GaussNewtonRefiner::new(GaussNewtonOptions {
+        max_shift: coarse,
+        iterations: 30,
+        tolerance: 1e-6,
+    });
+    let mut hypotheses: Vec<Hypothesis> = Vec::new();
+    for hit in &coarse_hits {
+        let lattice = local
+            .best_match(&field_fine, &pb_fine_search, &hit.pose, &NO_PRIOR)
+            .map_or(hit.pose, |m| m.pose);
+        let mut refined = refiner.refine(&field_fine, &pb_fine, &lattice);
+        if let Some(field) = &field_native {
+            refined = refiner.refine(field, &pb_native, &refined);
+        }
+        let h = verify(&a_fine, &b_fine, &field_fine, &pb_fine, &refined, options);
+        let duplicate = hypotheses.iter_mut().find(|o| {
+            (o.transform.translation.vector - h.transform.translation.vector).norm() < 2.0 * coarse
+                && angle_distance(o.theta, h.theta) < 2f64.to_radians()
+        });
+        match duplicate {
+            Some(o) if o.score >= h.score => {}
+            Some(o) => *o = h,
+            None => hypotheses.push(h),
+        }
+    }
+    hypotheses.sort_by(|x, y| y.valid.cmp(&x.valid).then(y.score.total_cmp(&x.score)));
+    let valid: Vec<&Hypothesis> = hypotheses.iter().filter(|h| h.valid).collect();
+    let (status, reason) = match valid.as_slice() {
+        [] => (
+            AlignStatus::Rejected,
+            match hypotheses.first() {
+                Some(h) => format!(
+                    "no transform passed verification (best: acceptance {:.3}, wall match {:.2}, overlap {:.1} m², matched wall {:.1} m)",
+                    h.acceptance, h.wall_match, h.overlap_m2, h.matched_wall_m
+                ),
+                None => "no candidate transform".into(),
+            },
+        ),
+        [best, second, ..] if second.score >= options.ambiguity_ratio * best.score => (
+            AlignStatus::Ambiguous,
+            format!(
+                "two distinct transforms fit almost equally (scores {:.2} and {:.2}): the maps are ambiguous",
+                best.score, second.score
+            ),
+        ),
+        [best, ..] => (
+            AlignStatus::Aligned,
+            format!(
+                "acceptance {:.3}, wall match {:.2}, overlap {:.1} m²",
+                best.acceptance, best.wall_match, best.overlap_m2
+            ),
+        ),
+    };
+    Alignment {
+        status,
+        hypotheses,
+        reason,
+    }
+}
+
+/// The verification figures of `b` placed in `a` by `transform`.
+fn verify(
+    a_fine: &OccupancyGrid,
+    b_fine: &OccupancyGrid,
+    field_fine: &LikelihoodField,
+    pb_fine: &[Point2<f64>],
+    transform: &Pose2,
+    options: &AlignOptions,
+) -> Hypothesis {
+    let agreement = agreement(a_fine, b_fine, transform);
+    let rb = b_fine.geometry().resolution();
+    let overlap_m2 = agreement.overlap() as f64 * rb * rb;
+    let g = a_fine.geometry();
+    let fine = g.resolution();
+    // On a wall: within about two cells (the field of a σ = 1.5 kernel at 2 cells).
+    let on_wall = (-0.5f64 * (2.0 / 1.5f64).powi(2)).exp();
+    let (mut inside, mut matched) = (0usize, 0usize);
+    for p in pb_fine {
+        let q = transform * p;
+        let Some((c, r)) = g.cell_of(&q) else {
+            continue;
+        };
+        if a_fine.state(g.index(c, r)) == CellState::Unknown
+            && field_fine.at(c as i32, r as i32) == 0.0
+        {
+            continue;
+        }
+        inside += 1;
+        let (u, v) = g.to_cell_coords(&q);
+        if field_fine.interpolate(u, v).0 >= on_wall {
+            matched += 1;
+        }
+    }
+    let wall_match = if inside == 0 {
+        0.0
+    } else {
+        matched as f64 / inside as f64
+    };
+    let matched_wall_m = matched as f64 * fine;
+    let acceptance = agreement.acceptance();
+    let (x, y, theta) = xy_theta(transform);
+    let score = (matched_wall_m - CONTRADICTION_WEIGHT * (inside - matched) as f64 * fine).max(0.0)
+        * acceptance
+        * acceptance;
+    let valid = acceptance >= options.min_acceptance
+        && wall_match >= options.min_wall_match
+        && overlap_m2 >= options.min_overlap_m2
+        && matched_wall_m >= options.min_matched_wall_m
+        && score >= options.min_score_m;
+    Hypothesis {
+        transform: *transform,
+        x,
+        y,
+        theta: normalize_angle(theta),
+        acceptance,
+        overlap_cells: agreement.overlap(),
+        overlap_m2,
+        wall_match,
+        matched_wall_m,
+        score,
+        valid,
+    }
+}

@@ -1,0 +1,286 @@
+//! `mrmap merge`: map_server maps in, one merged map and a report out. Every pair is aligned, the
+//! maps join map 0 through their most reliable pairs, and those that joined are fused in map 0's
+//! frame. The outputs are written only when every input was read and checked.
+
+use super::align::{AlignOptions, AlignStatus, Alignment, Hypothesis, align};
+use super::fuse::{FusionRule, fuse};
+use super::multi::{LoopCheck, edges, join};
+use crate::error::{Error, Result};
+use crate::grid::resample::PlacedGrid;
+use crate::grid::{CellState, MapServerMap, OccupancyGrid};
+use crate::io::atomic::write_file_atomically;
+use crate::pose::xy_theta;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// What to do.
+#[derive(Debug, Clone)]
+pub struct MergeOptions {
+    /// The merged map's YAML (its image goes beside it).
+    pub out: PathBuf,
+    /// Where to write the report, if anywhere.
+    pub json: Option<PathBuf>,
+    /// Cell size of the merged map (m); default the finest input's.
+    pub resolution: Option<f64>,
+    /// How overlapping cells combine.
+    pub rule: FusionRule,
+    /// Inputs larger than this many cells are refused.
+    pub max_cells: usize,
+    /// The aligner's settings.
+    pub align: AlignOptions,
+}
+
+/// Default size limit of an input (cells): a 100 × 100 m map at 0.02 m.
+pub const DEFAULT_MAX_CELLS: usize = 25_000_000;
+
+/// One input's line of the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct TransformReport {
+    /// Position on the command line (0 is the reference).
+    pub index: usize,
+    /// The YAML file.
+    pub file: String,
+    /// Whether it is part of the merged map.
+    pub merged: bool,
+    /// Pose of its frame in input 0's frame (m, m, rad); absent when not merged.
+    pub x: Option<f64>,
+    /// See `x`.
+    pub y: Option<f64>,
+    /// See `x`.
+    pub theta: Option<f64>,
+    /// Acceptance index of the pair that joined it (1 for input 0).
+    pub acceptance: Option<f64>,
+    /// Cells known in both maps of that pair.
+    pub overlap_cells: Option<usize>,
+    /// Which input it joined through.
+    pub joined_via: Option<usize>,
+    /// Why it did not join, when it did not.
+    pub reason: Option<String>,
+}
+
+/// One pair's line.
+#[derive(Debug, Clone, Serialize)]
+pub struct PairReport {
+    /// First input.
+    pub a: usize,
+    /// Second input.
+    pub b: usize,
+    /// Aligned, ambiguous or rejected.
+    pub status: AlignStatus,
+    /// In a sentence.
+    pub reason: String,
+    /// Distinct hypotheses, best first (pose of b's frame in a's frame).
+    pub hypotheses: Vec<Hypothesis>,
+    /// Alignment time (ms).
+    pub millis: f64,
+}
+
+/// `REPORT.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct MergeReport {
+    /// One per input.
+    pub transforms: Vec<TransformReport>,
+    /// Every pair.
+    pub pairs: Vec<PairReport>,
+    /// Loops closed by aligned pairs outside the joining tree.
+    pub loops: Vec<LoopCheck>,
+    /// The merged map.
+    pub output: String,
+    /// Its cell size (m).
+    pub resolution: f64,
+    /// Its size (cells).
+    pub width: usize,
+    /// Its size (cells).
+    pub height: usize,
+    /// `max` or `logodds`.
+    pub rule: String,
+    /// Inputs merged.
+    pub merged: usize,
+}
+
+impl MergeReport {
+    /// Whether every input merged.
+    pub fn all_merged(&self) -> bool {
+        self.merged == self.transforms.len()
+    }
+}
+
+/// Loads and checks one input.
+pub fn load_input(path: &Path, max_cells: usize) -> Result<OccupancyGrid> {
+    let map = MapServerMap::load(path)?;
+    let g = map.geometry;
+    if g.len() > max_cells {
+        return Err(Error::bad_input(
+            path,
+            format!(
+                "{} × {} cells is over the limit of {max_cells} (--max-cells)",
+                g.width(),
+                g.height()
+            ),
+        ));
+    }
+    if g.width() < 8 || g.height() < 8 {
+        return Err(Error::bad_input(
+            path,
+            format!("{} × {} cells is too small to align", g.width(), g.height()),
+        ));
+    }
+    let grid = map.to_occupancy();
+    let (mut occupied, mut known) = (0usize, 0usize);
+    for i in 0..g.len() {
+        match grid.state(i) {
+            CellState::Occupied => {
+                occupied += 1;
+                known += 1;
+            }
+            CellState::Free => known += 1,
+            CellState::Unknown => {}
+        }
+    }
+    if known == 0 {
+        return Err(Error::bad_input(
+            path,
+            "every cell is unknown: nothing to merge",
+        ));
+    }
+    if occupied == 0 {
+        return Err(Error::bad_input(
+            path,
+            "no occupied cell: a map without walls cannot be aligned",
+        ));
+    }
+    Ok(grid)
+}
+
+/// Runs the merge; see the module doc.
+pub fn merge_files(files: &[PathBuf], opts: &MergeOptions) -> Result<MergeReport> {
+    if files.len() < 2 {
+        return Err(Error::bad_input(
+            files
+                .first()
+                .map_or(Path::new("mrmap merge"), |p| p.as_path()),
+            "merge needs at least two maps",
+        ));
+    }
+    if let Some(r) = opts.resolution
+        && !(r.is_finite() && r > 0.0)
+    {
+        return Err(Error::bad_input(
+            "--resolution",
+            format!("must be a positive number of metres, found {r}"),
+        ));
+    }
+    let maps: Vec<OccupancyGrid> = files
+        .iter()
+        .map(|f| load_input(f, opts.max_cells))
+        .collect::<Result<_>>()?;
+    let mut pairs = Vec::new();
+    let mut alignments: Vec<((usize, usize), Alignment)> = Vec::new();
+    for a in 0..maps.len() {
+        for b in a + 1..maps.len() {
+            let started = Instant::now();
+            let al = align(&maps[a], &maps[b], &opts.align, None);
+            pairs.push(PairReport {
+                a,
+                b,
+                status: al.status,
+                reason: al.reason.clone(),
+                hypotheses: al.hypotheses.iter().take(5).copied().collect(),
+                millis: started.elapsed().as_secs_f64() * 1e3,
+            });
+            alignments.push(((a, b), al));
+        }
+    }
+    let finest = maps
+        .iter()
+        .map(|m| m.geometry().resolution())
+        .fold(f64::INFINITY, f64::min);
+    let joined = join(
+        maps.len(),
+        &edges(&alignments),
+        2.0 * finest.max(0.05),
+        2f64.to_radians(),
+    );
+    let placed: Vec<PlacedGrid> = maps
+        .iter()
+        .zip(&joined.poses)
+        .filter_map(|(m, p)| p.map(|pose| PlacedGrid { grid: m, pose }))
+        .collect();
+    let resolution = opts.resolution.unwrap_or(finest);
+    let fused = fuse(&placed, resolution, opts.rule).ok_or_else(|| {
+        Error::bad_input("--resolution", "the merged map would be empty or too large")
+    })?;
+    let transforms = (0..maps.len())
+        .map(|i| {
+            let pose = joined.poses[i];
+            let via = joined.parent[i];
+            let pair = via.map(|p| {
+                let key = (p.min(i), p.max(i));
+                &alignments
+                    .iter()
+                    .find(|(k, _)| *k == key)
+                    .expect("tree edges are pairs")
+                    .1
+            });
+            let (x, y, theta) = pose
+                .map(|p| xy_theta(&p))
+                .map_or((None, None, None), |(x, y, t)| (Some(x), Some(y), Some(t)));
+            TransformReport {
+                index: i,
+                file: files[i].display().to_string(),
+                merged: pose.is_some(),
+                x,
+                y,
+                theta,
+                acceptance: if i == 0 {
+                    Some(1.0)
+                } else {
+                    pair.map(|a| a.hypotheses[0].acceptance)
+                },
+                overlap_cells: pair.map(|a| a.hypotheses[0].overlap_cells),
+                joined_via: via,
+                reason: pose.is_none().then(|| {
+                    let own: Vec<String> = alignments
+                        .iter()
+                        .filter(|((a, b), _)| *a == i || *b == i)
+                        .map(|((a, b), al)| {
+                            format!("with {}: {}", if *a == i { b } else { a }, al.reason)
+                        })
+                        .collect();
+                    format!(
+                        "no chain of valid alignments to input 0 ({})",
+                        own.join("; ")
+                    )
+                }),
+            }
+        })
+        .collect::<Vec<_>>();
+    let merged = transforms.iter().filter(|t| t.merged).count();
+    let g = *fused.geometry();
+    let report = MergeReport {
+        transforms,
+        pairs,
+        loops: joined.loops,
+        output: opts.out.display().to_string(),
+        resolution: g.resolution(),
+        width: g.width(),
+        height: g.height(),
+        rule: match opts.rule {
+            FusionRule::Max => "max".into(),
+            FusionRule::LogOdds => "logodds".into(),
+        },
+        merged,
+    };
+    for path in std::iter::once(&opts.out).chain(opts.json.iter()) {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| Error::output(dir, e))?;
+        }
+    }
+    MapServerMap::from_occupancy(&fused).save(&opts.out, None)?;
+    if let Some(json) = &opts.json {
+        let text = serde_json::to_string_pretty(&report).expect("report serialises");
+        write_file_atomically(json, (text + "\n").as_bytes())?;
+    }
+    Ok(report)
+}

@@ -1,0 +1,304 @@
+//! The merge engine end to end: known transforms recovered from views cut out of maps (any
+//! rotation, different resolutions, a curved non-Manhattan world), pairs of different places
+//! refused, a chain of three maps, and `mrmap merge`'s exit codes and errors.
+
+mod testenv;
+
+use mrmap::grid::{MapServerMap, OccupancyGrid};
+use mrmap::merge::evaluation::{cut_view, map_from_image, visible_walls};
+use mrmap::merge::{AlignOptions, AlignStatus, align};
+use mrmap::pose::{Pose2, angle_distance, pose, xy_theta};
+use rand::SeedableRng;
+use std::path::Path;
+use testenv::TestEnv;
+
+fn classroom() -> OccupancyGrid {
+    visible_walls(&mrmap::world::designs::classroom().to_map().to_occupancy())
+}
+
+fn cave() -> Option<OccupancyGrid> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/maps/cave.png");
+    map_from_image(&p, 16.0 / 500.0).ok()
+}
+
+/// Views of `source` with frames `fa`, `fb` (in the source's frame), and the answer.
+fn pair(
+    source: &OccupancyGrid,
+    fa: Pose2,
+    fb: Pose2,
+    size: (f64, f64),
+    res_a: f64,
+    res_b: f64,
+    seed: u64,
+) -> (OccupancyGrid, OccupancyGrid, Pose2) {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let a = cut_view(source, &fa, size, res_a, &mut rng);
+    let b = cut_view(source, &fb, size, res_b, &mut rng);
+    (a, b, fa.inverse() * fb)
+}
+
+fn assert_recovered(a: &OccupancyGrid, b: &OccupancyGrid, truth: &Pose2, what: &str) {
+    let al = align(a, b, &AlignOptions::default(), None);
+    assert_eq!(al.status, AlignStatus::Aligned, "{what}: {}", al.reason);
+    let (x, y, t) = xy_theta(&al.transform().unwrap());
+    let (tx, ty, tt) = xy_theta(truth);
+    let cell = a.geometry().resolution().max(b.geometry().resolution());
+    let rot = angle_distance(t, tt).to_degrees();
+    let trans = (x - tx).hypot(y - ty);
+    assert!(rot <= 1.0, "{what}: rotation off by {rot:.2}°");
+    assert!(
+        trans <= 3.0 * cell,
+        "{what}: translation off by {trans:.3} m"
+    );
+}
+
+#[test]
+fn known_transforms_are_recovered_at_quarter_and_half_turns_and_between() {
+    let room = classroom();
+    // Views of 8 × 6 m; the second turned by 90°, 180° and an odd angle, 2–3 m away.
+    for (k, theta) in [90f64, 180.0, -137.0, 23.0].iter().enumerate() {
+        let fa = pose(1.0, 0.8, 0.0);
+        let fb = pose(4.0 + 0.3 * k as f64, 1.5, theta.to_radians()) * pose(-4.0, -3.0, 0.0);
+        let (a, b, truth) = pair(&room, fa, fb, (8.0, 6.0), 0.04, 0.04, k as u64);
+        assert_recovered(&a, &b, &truth, &format!("classroom at {theta}°"));
+    }
+}
+
+#[test]
+fn maps_of_different_resolutions_align() {
+    let room = classroom();
+    // The whole room at 0.04 m, and most of it at 0.08 m, turned.
+    let fa = pose(-0.2, -0.2, 0.0);
+    let fb = pose(6.5, 4.5, 2.0) * pose(-5.5, -4.0, 0.0);
+    let (a, b, truth) = pair(&room, fa, fb, (13.4, 9.4), 0.04, 0.04, 7);
+    let (_, b2, _) = pair(&room, fa, fb, (11.0, 8.0), 0.04, 0.08, 8);
+    assert_recovered(&a, &b, &truth, "0.04 m with 0.04 m");
+    assert_recovered(&a, &b2, &truth, "0.04 m with 0.08 m");
+    if let Some(cave) = cave() {
+        let fa = pose(2.0, 2.0, 0.0);
+        let fb = pose(8.0, 7.0, -2.5) * pose(-4.0, -4.0, 0.0);
+        for (res_a, res_b) in [(0.05, 0.1), (0.1, 0.05)] {
+            let (a, b, truth) = pair(&cave, fa, fb, (9.0, 9.0), res_a, res_b, 9);
+            assert_recovered(&a, &b, &truth, &format!("cave, {res_a} m with {res_b} m"));
+        }
+    }
+}
+
+#[test]
+fn a_curved_non_manhattan_world_aligns() {
+    let Some(cave) = cave() else {
+        eprintln!("shared data missing: skipped");
+        return;
+    };
+    for (k, theta) in [40f64, -110.0, 165.0].iter().enumerate() {
+        let fa = pose(2.0, 2.0, 0.3);
+        let fb = pose(7.0 + k as f64, 8.0, theta.to_radians()) * pose(-4.0, -4.0, 0.0);
+        let (a, b, truth) = pair(&cave, fa, fb, (8.0, 8.0), 0.05, 0.05, 10 + k as u64);
+        assert_recovered(&a, &b, &truth, &format!("cave at {theta}°"));
+    }
+}
+
+#[test]
+fn different_places_are_refused() {
+    let Some(cave) = cave() else {
+        return;
+    };
+    let room = classroom();
+    for k in 0..4 {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(100 + k);
+        let a = cut_view(&room, &pose(1.0, 1.0, 0.0), (8.0, 6.0), 0.04, &mut rng);
+        let b = cut_view(
+            &cave,
+            &pose(3.0 + k as f64, 4.0, 0.7 * k as f64),
+            (8.0, 6.0),
+            0.04 * (1 + k % 2) as f64,
+            &mut rng,
+        );
+        let al = align(&a, &b, &AlignOptions::default(), None);
+        assert_ne!(
+            al.status,
+            AlignStatus::Aligned,
+            "case {k}: {:?}",
+            al.hypotheses.first()
+        );
+    }
+}
+
+fn save(env: &TestEnv, name: &str, grid: &OccupancyGrid) -> String {
+    let path = env.path().join(name);
+    MapServerMap::from_occupancy(grid)
+        .save(&path, None)
+        .unwrap();
+    name.to_string()
+}
+
+#[test]
+fn a_chain_of_three_maps_merges_in_the_first_maps_frame() {
+    let Some(cave) = cave() else {
+        return;
+    };
+    let env = TestEnv::new();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    // Three 9 × 9 m views along the cave's diagonal; B overlaps both others.
+    let frames = [
+        pose(1.0, 1.0, 0.0),
+        pose(7.0, 7.5, 1.2) * pose(-4.5, -4.5, 0.0),
+        pose(11.5, 12.0, -2.0) * pose(-4.5, -4.5, 0.0),
+    ];
+    let names: Vec<String> = (0..3)
+        .map(|i| {
+            let v = cut_view(&cave, &frames[i], (9.0, 9.0), 0.05, &mut rng);
+            save(&env, &format!("m{i}.yaml"), &v)
+        })
+        .collect();
+    let r = env.run(&[
+        "merge",
+        &names[0],
+        &names[1],
+        &names[2],
+        "--out",
+        "out/merged.yaml",
+        "--json",
+        "out/report.json",
+        "--resolution",
+        "0.02",
+    ]);
+    assert_eq!(r.code, 0, "{}{}", r.stdout, r.stderr);
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(env.path().join("out/report.json")).unwrap())
+            .unwrap();
+    let t = &report["transforms"];
+    assert_eq!(t[0]["x"].as_f64(), Some(0.0));
+    for i in 1..3 {
+        assert_eq!(t[i]["merged"], true);
+        let truth = frames[0].inverse() * frames[i];
+        let (tx, ty, tt) = xy_theta(&truth);
+        let (x, y, th) = (
+            t[i]["x"].as_f64().unwrap(),
+            t[i]["y"].as_f64().unwrap(),
+            t[i]["theta"].as_f64().unwrap(),
+        );
+        // Three cells for a pair; a chained map also inherits the first pair's rotation error
+        // over its ~17 m lever arm.
+        let tolerance = if i == 1 { 0.15 } else { 0.3 };
+        assert!(
+            (x - tx).hypot(y - ty) < tolerance,
+            "map {i}: ({x}, {y}) vs ({tx}, {ty})"
+        );
+        assert!(
+            angle_distance(th, tt) < if i == 1 { 1f64 } else { 2.0 }.to_radians(),
+            "map {i}: θ {th} vs {tt}"
+        );
+        assert!(t[i]["acceptance"].as_f64().unwrap() > 0.9);
+        assert!(t[i]["overlap_cells"].as_u64().unwrap() > 1000);
+    }
+    // Where A and C could not be aligned directly, C joined through B.
+    let direct = report["pairs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["a"] == 0 && p["b"] == 2)
+        .unwrap();
+    if direct["status"] != "aligned" {
+        assert_eq!(t[2]["joined_via"], 1);
+    }
+    let merged = MapServerMap::load(&env.path().join("out/merged.yaml")).unwrap();
+    assert_eq!(merged.geometry.resolution(), 0.02);
+}
+
+#[test]
+fn an_unrelated_map_gives_exit_code_3_and_the_rest_is_still_merged() {
+    let Some(cave) = cave() else {
+        return;
+    };
+    let env = TestEnv::new();
+    let room = classroom();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let a = cut_view(&cave, &pose(1.0, 1.0, 0.0), (9.0, 9.0), 0.05, &mut rng);
+    let fb = pose(8.0, 6.0, 0.4) * pose(-4.5, -4.5, 0.0);
+    let b = cut_view(&cave, &fb, (9.0, 9.0), 0.05, &mut rng);
+    let c = cut_view(&room, &pose(3.0, 1.0, 0.0), (8.0, 7.0), 0.05, &mut rng);
+    let names = [
+        save(&env, "a.yaml", &a),
+        save(&env, "b.yaml", &b),
+        save(&env, "c.yaml", &c),
+    ];
+    let r = env.run(&[
+        "merge", &names[0], &names[1], &names[2], "--out", "m.yaml", "--json", "r.json",
+    ]);
+    assert_eq!(r.code, 3, "{}{}", r.stdout, r.stderr);
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(env.path().join("r.json")).unwrap()).unwrap();
+    assert_eq!(report["transforms"][1]["merged"], true);
+    assert_eq!(report["transforms"][2]["merged"], false);
+    assert!(
+        report["transforms"][2]["reason"]
+            .as_str()
+            .unwrap()
+            .contains("no chain")
+    );
+    assert!(env.path().join("m.yaml").exists() && env.path().join("m.pgm").exists());
+}
+
+#[test]
+fn bad_inputs_name_the_file_exit_2_and_write_nothing() {
+    let env = TestEnv::new();
+    let room = classroom();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let good = save(
+        &env,
+        "good.yaml",
+        &cut_view(&room, &pose(0.5, 0.5, 0.0), (6.0, 6.0), 0.05, &mut rng),
+    );
+    let g = mrmap::grid::GridGeometry::new(0.05, Pose2::identity(), 40, 40).unwrap();
+    let free = vec![mrmap::grid::CellState::Free; g.len()];
+    save(&env, "nowalls.yaml", &OccupancyGrid::from_states(g, &free));
+    save(&env, "unknown.yaml", &OccupancyGrid::new(g));
+    let tiny = mrmap::grid::GridGeometry::new(0.05, Pose2::identity(), 4, 4).unwrap();
+    save(&env, "tiny.yaml", &OccupancyGrid::new(tiny));
+    env.write("nokey.yaml", "image: good.pgm\norigin: [0, 0, 0]\n");
+    env.write(
+        "noimage.yaml",
+        "image: missing.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n",
+    );
+    env.write(
+        "notimage.yaml",
+        "image: junk.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n",
+    );
+    env.write("junk.pgm", "this is not an image");
+    env.write(
+        "nan.yaml",
+        "image: good.pgm\nresolution: 0.05\norigin: [.nan, 0, 0]\n",
+    );
+    let cases = [
+        ("nowalls.yaml", "no occupied cell"),
+        ("unknown.yaml", "unknown"),
+        ("tiny.yaml", "too small"),
+        ("nokey.yaml", "resolution"),
+        ("noimage.yaml", "missing.pgm"),
+        ("notimage.yaml", "junk.pgm"),
+        ("nan.yaml", "origin"),
+        ("absent.yaml", "absent.yaml"),
+    ];
+    for (file, expected) in cases {
+        let r = env.run(&[
+            "merge", &good, file, "--out", "o/m.yaml", "--json", "o/r.json",
+        ]);
+        assert_eq!(r.code, 2, "{file}: {}", r.stderr);
+        assert!(r.stderr.contains(expected), "{file}: {}", r.stderr);
+        assert!(!env.path().join("o").exists(), "{file}: output written");
+    }
+    let r = env.run(&[
+        "merge",
+        &good,
+        &good,
+        "--out",
+        "o/m.yaml",
+        "--max-cells",
+        "100",
+    ]);
+    assert_eq!(r.code, 2);
+    assert!(r.stderr.contains("over the limit"), "{}", r.stderr);
+    let r = env.run(&["merge", &good, "--out", "o/m.yaml"]);
+    assert_eq!(r.code, 2, "one map is not a merge: {}", r.stderr);
+}
