@@ -55,6 +55,26 @@ pub enum Command {
         #[arg(long)]
         max_range: Option<f64>,
     },
+    /// Score a map (map_server YAML) against a ground truth.
+    Score {
+        /// The map.
+        map: PathBuf,
+        /// The ground truth (map_server YAML; `truth.yaml` of a run).
+        #[arg(long)]
+        truth: PathBuf,
+        /// Pose of the map's frame in the truth's frame: x,y,theta (m, m, rad).
+        #[arg(long, allow_hyphen_values = true, conflicts_with = "align")]
+        pose: Option<String>,
+        /// Find the pose with the merge engine instead.
+        #[arg(long)]
+        align: bool,
+        /// Write every metric as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Draw the map over the truth (PNG).
+        #[arg(long)]
+        picture: Option<PathBuf>,
+    },
     /// Measure the merge engine on pairs of views with a known answer (the evaluation harness).
     EvaluateMerge {
         /// Pairs per source, overlap band and scale.

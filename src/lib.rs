@@ -9,6 +9,7 @@ pub mod error;
 pub mod grid;
 pub mod io;
 pub mod merge;
+pub mod pictures;
 pub mod pose;
 pub mod run;
 pub mod scenario;

@@ -130,6 +130,25 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 ExitCode::from(3)
             })
         }
+        Some(Command::Score {
+            map,
+            truth,
+            pose,
+            align,
+            json,
+            picture,
+        }) => {
+            use mrmap::score::command::{Placement, parse_pose, score_files};
+            let placement = match (pose, align) {
+                (Some(p), false) => Placement::Pose(parse_pose(&p)?),
+                (None, true) => Placement::Align,
+                (None, false) => Placement::Pose(mrmap::pose::Pose2::identity()),
+                (Some(_), true) => unreachable!("clap rejects --pose with --align"),
+            };
+            let r = score_files(&map, &truth, placement, json.as_ref(), picture.as_ref())?;
+            print_score(&r);
+            Ok(ExitCode::SUCCESS)
+        }
         Some(Command::EvaluateMerge {
             per_band,
             different,
@@ -141,6 +160,36 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+fn print_score(r: &mrmap::score::command::ScoreReport) {
+    let s = &r.score;
+    let [x, y, t] = r.map_in_truth;
+    println!(
+        "{} against {} (placed by {}: x {x:.3} m, y {y:.3} m, theta {t:.4} rad; compared on {} m cells)",
+        r.map, r.truth, r.placement, s.evaluated_resolution_m
+    );
+    let row = |name: &str, v: f64| println!("  {name:<34} {v:>8.3}");
+    row("occupied precision", s.occupied.precision);
+    row("occupied recall", s.occupied.recall);
+    row("occupied F1", s.occupied.f1);
+    row("occupied F1 (1 cell tolerance)", s.occupied_tol1.f1);
+    row("occupied F1 (2 cells tolerance)", s.occupied_tol2.f1);
+    row("free F1", s.free.f1);
+    row("Cohen's kappa", s.kappa);
+    row("acceptance index", s.acceptance);
+    row("coverage of the truth's free space", s.coverage);
+    row("chamfer map -> truth (m)", s.chamfer_map_to_truth_m);
+    row("chamfer truth -> map (m)", s.chamfer_truth_to_map_m);
+    row(
+        "Hausdorff-95 map -> truth (m)",
+        s.hausdorff95_map_to_truth_m,
+    );
+    row(
+        "Hausdorff-95 truth -> map (m)",
+        s.hausdorff95_truth_to_map_m,
+    );
+    row("false-free rate", s.false_free_rate);
 }
 
 fn print_merge(r: &mrmap::merge::command::MergeReport) {

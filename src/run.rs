@@ -215,6 +215,7 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
     let mut truth_at_scans: Vec<Vec<Pose2>> = vec![Vec::new(); names.len()];
     let mut odometry_at_scans: Vec<Vec<Pose2>> = vec![Vec::new(); names.len()];
     let mut slam_seconds = 0.0;
+    let mut true_paths: Vec<Vec<Pose2>> = vec![Vec::new(); names.len()];
 
     let bar = progress_bar(opts.progress, total_steps);
     let mut scan_counts = vec![0u64; names.len()];
@@ -229,6 +230,7 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
             scan_log::write_scan(&mut scans, &names[i], &reading).map_err(io_err(&scan_path))?;
             let start = sim.robot_spec(i).start;
             truth_at_scans[i].push(start.inverse() * truth_now[i]);
+            true_paths[i].push(truth_now[i]);
             odometry_at_scans[i].push(reading.odometry);
             let t = Instant::now();
             slams[i].process(reading.time, &reading.odometry, &reading.ranges, None);
@@ -269,6 +271,15 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         )?;
         robot_maps.push(map);
     }
+    write_pictures(
+        &staged,
+        &names,
+        &slams,
+        &robot_maps,
+        &truth_grid,
+        &sim,
+        &true_paths,
+    )?;
     let sim_seconds = sim.time();
     let report = Report {
         scenario: scenario.name.clone(),
@@ -308,6 +319,48 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
     std::fs::write(&report_path, json + "\n").map_err(|e| Error::output(&report_path, e))?;
     staged.commit()?;
     Ok(report)
+}
+
+/// `pictures/`: each robot's map with its SLAM trajectory, each map over the truth, and the truth
+/// with every robot's true trajectory.
+fn write_pictures(
+    staged: &StagedDir,
+    names: &[String],
+    slams: &[GridSlam],
+    maps: &[OccupancyGrid],
+    truth: &OccupancyGrid,
+    sim: &Simulation,
+    true_paths: &[Vec<Pose2>],
+) -> Result<()> {
+    use crate::pictures::{Picture, ROBOT_COLOURS, save_png};
+    let dir = staged.path("pictures")?;
+    std::fs::create_dir_all(&dir).map_err(|e| Error::output(&dir, e))?;
+    for (i, name) in names.iter().enumerate() {
+        let colour = ROBOT_COLOURS[i % ROBOT_COLOURS.len()];
+        let poses: Vec<Pose2> = slams[i].trajectory().iter().map(|p| p.pose).collect();
+        let mut p = Picture::new(*maps[i].geometry());
+        p.map(&maps[i], &Pose2::identity())
+            .trajectory(&poses, colour, &format!("{name} slam"));
+        save_png(
+            &p.finish(&format!("{name}: own map, own frame")),
+            &dir.join(format!("{name}_map.png")),
+        )?;
+        let mut p = Picture::new(*truth.geometry());
+        p.comparison(&maps[i], &sim.robot_spec(i).start, truth, 1.0);
+        save_png(
+            &p.finish(&format!("{name}: map over the truth (1 cell tolerance)")),
+            &dir.join(format!("{name}_vs_truth.png")),
+        )?;
+    }
+    let mut p = Picture::new(*truth.geometry());
+    p.map(truth, &Pose2::identity());
+    for (i, name) in names.iter().enumerate() {
+        p.trajectory(&true_paths[i], ROBOT_COLOURS[i % ROBOT_COLOURS.len()], name);
+    }
+    save_png(
+        &p.finish("truth with true trajectories"),
+        &dir.join("truth_trajectories.png"),
+    )
 }
 
 fn slam_report(slam: &GridSlam, truth: &[Pose2], odometry: &[Pose2]) -> SlamReport {

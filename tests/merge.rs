@@ -302,3 +302,37 @@ fn bad_inputs_name_the_file_exit_2_and_write_nothing() {
     let r = env.run(&["merge", &good, "--out", "o/m.yaml"]);
     assert_eq!(r.code, 2, "one map is not a merge: {}", r.stderr);
 }
+
+#[test]
+fn the_harness_refuses_every_pair_of_different_places_and_merges_most_overlapping_ones() {
+    use mrmap::merge::evaluation::{Outcome, cases, run_case, standard_sources};
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/maps");
+    let sources: Vec<_> = standard_sources(data.is_dir().then_some(data.as_path()))
+        .into_iter()
+        .filter(|s| ["classroom", "cave", "autolab", "willow"].contains(&s.name.as_str()))
+        .collect();
+    let all = cases(&sources, 1, 3, 42);
+    let results: Vec<_> = all
+        .iter()
+        .map(|c| run_case(c, &AlignOptions::default()))
+        .collect();
+    let different: Vec<_> = results
+        .iter()
+        .filter(|r| r.band == "different places")
+        .collect();
+    assert!(different.len() >= 3);
+    assert!(different.iter().all(|r| r.outcome == Outcome::Refused));
+    let wide: Vec<_> = results
+        .iter()
+        .filter(|r| r.band == "60-80%" || r.band == "80-90%")
+        .collect();
+    let ok = wide
+        .iter()
+        .filter(|r| r.outcome == Outcome::Success)
+        .count();
+    assert!(
+        ok * 10 >= wide.len() * 6,
+        "{ok} of {} at ≥ 60 % overlap",
+        wide.len()
+    );
+}

@@ -5,3 +5,4 @@ pub mod trajectory;
 
 pub use metrics::{MapScore, score_map};
 pub use trajectory::{AbsoluteError, RelativeError, absolute_error, relative_error};
+pub mod command;

@@ -1,0 +1,50 @@
+//! Map alignment speed: two robots' SLAM maps of the shipped scenarios, as `mrmap run` writes
+//! them (544 × 544 at 0.04 m from classroom-three, 1248 × 1248 at 0.02 m from arena1-two), aligned
+//! from scratch. The baseline of the group is the 544-cell pair.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use mrmap::grid::OccupancyGrid;
+use mrmap::merge::{AlignOptions, align};
+use mrmap::run::{RunOptions, run};
+use mrmap::scenario::builtin;
+use std::hint::black_box;
+
+fn robot_maps(
+    scenario: &str,
+    duration: Option<f64>,
+    pair: (usize, usize),
+) -> (OccupancyGrid, OccupancyGrid) {
+    let dir = tempfile::tempdir().unwrap();
+    let opts = RunOptions {
+        out: dir.path().join("out"),
+        seed: None,
+        duration,
+        progress: false,
+    };
+    let s = builtin::builtin(scenario).unwrap().unwrap();
+    let report = run(s, &opts).unwrap();
+    let load = |i: usize| {
+        let name = &report.robots[i].name;
+        mrmap::grid::MapServerMap::load(&opts.out.join("robots").join(name).join("map.yaml"))
+            .unwrap()
+            .to_occupancy()
+    };
+    (load(pair.0), load(pair.1))
+}
+
+fn alignment(c: &mut Criterion) {
+    let mut group = c.benchmark_group("align");
+    group.sample_size(10);
+    let (a, b) = robot_maps("classroom-three", None, (0, 2));
+    group.bench_function("classroom_544cells_0.04m", |bench| {
+        bench.iter(|| black_box(align(&a, &b, &AlignOptions::default(), None)))
+    });
+    let (a, b) = robot_maps("arena1-two", None, (0, 1));
+    group.bench_function("arena1_1248cells_0.02m", |bench| {
+        bench.iter(|| black_box(align(&a, &b, &AlignOptions::default(), None)))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, alignment);
+criterion_main!(benches);

@@ -1,0 +1,264 @@
+//! Pictures (PNG): a map; a map over the truth (truth walls grey, matched walls black, spurious
+//! walls red, missed walls blue); a map with trajectories and final poses, one colour per robot.
+//! Each carries a legend and a scale bar. Rows are drawn top down (north up), as map_server does.
+
+pub mod font;
+
+use crate::error::Result;
+use crate::grid::distance::squared_distance_transform;
+use crate::grid::resample::PlacedGrid;
+use crate::grid::{CellState, GridGeometry, OccupancyGrid};
+use crate::io::atomic::write_file_atomically;
+use crate::pose::{Pose2, xy_theta};
+use font::{draw_text, text_height, text_width};
+use image::{Rgb, RgbImage};
+use std::path::Path;
+
+/// Colours of robots, in order (robot_0 green, robot_1 red, robot_2 blue, as the seed's figures).
+pub const ROBOT_COLOURS: [[u8; 3]; 6] = [
+    [0, 160, 0],
+    [220, 0, 0],
+    [0, 70, 230],
+    [230, 140, 0],
+    [150, 0, 170],
+    [0, 160, 170],
+];
+
+const FREE: [u8; 3] = [255, 255, 255];
+const UNKNOWN: [u8; 3] = [205, 205, 205];
+const WALL: [u8; 3] = [0, 0, 0];
+const TRUTH_WALL: [u8; 3] = [150, 150, 150];
+const SPURIOUS: [u8; 3] = [230, 0, 0];
+const MISSED: [u8; 3] = [0, 90, 255];
+const MARGIN_BOTTOM: u32 = 34;
+
+/// A picture being drawn: the image and the grid its pixels stand for.
+pub struct Picture {
+    img: RgbImage,
+    geometry: GridGeometry,
+    /// Image pixels per cell (cells are enlarged so that small maps stay legible).
+    zoom: u32,
+    legend: Vec<([u8; 3], String)>,
+}
+
+impl Picture {
+    /// A blank picture of `geometry` (unknown grey), zoomed so the map is at least ~600 px wide.
+    pub fn new(geometry: GridGeometry) -> Self {
+        let zoom = (600 / geometry.width().max(1) as u32).clamp(1, 4);
+        let (w, h) = (
+            geometry.width() as u32 * zoom,
+            geometry.height() as u32 * zoom,
+        );
+        let img = RgbImage::from_pixel(w.max(260), h + MARGIN_BOTTOM, Rgb([255, 255, 255]));
+        let mut p = Self {
+            img,
+            geometry,
+            zoom,
+            legend: Vec::new(),
+        };
+        for row in 0..geometry.height() {
+            for col in 0..geometry.width() {
+                p.cell(col, row, UNKNOWN);
+            }
+        }
+        p
+    }
+
+    fn cell(&mut self, col: usize, row: usize, colour: [u8; 3]) {
+        let h = self.geometry.height();
+        let (x0, y0) = (col as u32 * self.zoom, (h - 1 - row) as u32 * self.zoom);
+        for dy in 0..self.zoom {
+            for dx in 0..self.zoom {
+                self.img.put_pixel(x0 + dx, y0 + dy, Rgb(colour));
+            }
+        }
+    }
+
+    /// Paints `map` (placed by `pose` in this picture's frame) in map_server colours.
+    pub fn map(&mut self, map: &OccupancyGrid, pose: &Pose2) -> &mut Self {
+        let states = PlacedGrid {
+            grid: map,
+            pose: *pose,
+        }
+        .states_on(&self.geometry);
+        let w = self.geometry.width();
+        for (i, s) in states.iter().enumerate() {
+            let colour = match s {
+                CellState::Free => FREE,
+                CellState::Occupied => WALL,
+                CellState::Unknown => UNKNOWN,
+            };
+            self.cell(i % w, i / w, colour);
+        }
+        self
+    }
+
+    /// Paints `map` over `truth` (this picture's grid is the truth's): truth walls grey, map walls
+    /// within `tolerance` cells of a truth wall black, other map walls red, truth walls the map
+    /// knows the surroundings of but has no wall near blue.
+    pub fn comparison(
+        &mut self,
+        map: &OccupancyGrid,
+        map_in_truth: &Pose2,
+        truth: &OccupancyGrid,
+        tolerance: f32,
+    ) -> &mut Self {
+        let g = self.geometry;
+        let seen = PlacedGrid {
+            grid: map,
+            pose: *map_in_truth,
+        }
+        .states_on(&g);
+        let truth_states = PlacedGrid::unmoved(truth).states_on(&g);
+        let map_walls: Vec<bool> = seen.iter().map(|s| *s == CellState::Occupied).collect();
+        let truth_walls: Vec<bool> = truth_states
+            .iter()
+            .map(|s| *s == CellState::Occupied)
+            .collect();
+        let known: Vec<bool> = seen.iter().map(|s| *s != CellState::Unknown).collect();
+        let (w, h) = (g.width(), g.height());
+        let to_truth = squared_distance_transform(w, h, &truth_walls);
+        let to_map = squared_distance_transform(w, h, &map_walls);
+        let to_known = squared_distance_transform(w, h, &known);
+        let t2 = tolerance * tolerance;
+        for i in 0..g.len() {
+            let colour = if map_walls[i] {
+                if to_truth[i] <= t2 { WALL } else { SPURIOUS }
+            } else if truth_walls[i] {
+                if to_known[i] <= t2 && to_map[i] > t2 {
+                    MISSED
+                } else {
+                    TRUTH_WALL
+                }
+            } else if seen[i] == CellState::Free {
+                FREE
+            } else {
+                UNKNOWN
+            };
+            self.cell(i % w, i / w, colour);
+        }
+        self.legend = vec![
+            (WALL, "matched".into()),
+            (SPURIOUS, "spurious".into()),
+            (MISSED, "missed".into()),
+            (TRUTH_WALL, "truth".into()),
+        ];
+        self
+    }
+
+    /// Draws a trajectory (poses in this picture's frame) and its final pose, labelled.
+    pub fn trajectory(&mut self, poses: &[Pose2], colour: [u8; 3], label: &str) -> &mut Self {
+        let (geometry, zoom) = (self.geometry, self.zoom as f64);
+        let to_px = move |p: &Pose2| -> (f64, f64) {
+            let (u, v) = geometry.to_cell_coords(&crate::pose::position(p));
+            (u * zoom, (geometry.height() as f64 - v) * zoom)
+        };
+        let pts: Vec<(f64, f64)> = poses.iter().map(to_px).collect();
+        for w in pts.windows(2) {
+            self.line(w[0], w[1], colour, 1);
+        }
+        if let Some(last) = poses.last() {
+            let (x, y) = to_px(last);
+            let (_, _, th) = xy_theta(last);
+            let r = (0.2 / self.geometry.resolution() * self.zoom as f64).max(4.0);
+            for k in 0..24 {
+                let a0 = k as f64 / 24.0 * std::f64::consts::TAU;
+                let a1 = (k + 1) as f64 / 24.0 * std::f64::consts::TAU;
+                self.line(
+                    (x + r * a0.cos(), y - r * a0.sin()),
+                    (x + r * a1.cos(), y - r * a1.sin()),
+                    colour,
+                    2,
+                );
+            }
+            self.line((x, y), (x + r * th.cos(), y - r * th.sin()), colour, 2);
+        }
+        self.legend.push((colour, label.to_string()));
+        self
+    }
+
+    fn line(&mut self, a: (f64, f64), b: (f64, f64), colour: [u8; 3], width: i64) {
+        let steps = ((b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as usize).max(1);
+        let (w, h) = (
+            self.img.width() as i64,
+            (self.img.height() - MARGIN_BOTTOM) as i64,
+        );
+        for s in 0..=steps {
+            let t = s as f64 / steps as f64;
+            let (x, y) = (
+                (a.0 + t * (b.0 - a.0)) as i64,
+                (a.1 + t * (b.1 - a.1)) as i64,
+            );
+            for dy in 0..width {
+                for dx in 0..width {
+                    let (px, py) = (x + dx, y + dy);
+                    if px >= 0 && py >= 0 && px < w && py < h {
+                        self.img.put_pixel(px as u32, py as u32, Rgb(colour));
+                    }
+                }
+            }
+        }
+    }
+
+    /// Sets the legend (colour swatches and labels) drawn under the map.
+    pub fn legend(&mut self, entries: &[([u8; 3], &str)]) -> &mut Self {
+        self.legend = entries.iter().map(|(c, s)| (*c, s.to_string())).collect();
+        self
+    }
+
+    /// The finished image: the map, then a strip with the scale bar and the legend.
+    pub fn finish(mut self, title: &str) -> RgbImage {
+        let h = self.img.height() - MARGIN_BOTTOM;
+        let scale = 2;
+        let y = h + 6;
+        // The scale bar: the largest of 0.5, 1, 2, 5, 10 m that fits in a fifth of the width.
+        let px_per_m = self.zoom as f64 / self.geometry.resolution();
+        let fit = self.img.width() as f64 / 5.0;
+        let metres = [0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0]
+            .into_iter()
+            .rfind(|m| m * px_per_m <= fit)
+            .unwrap_or(0.5);
+        let bar = (metres * px_per_m).round().max(1.0) as u32;
+        for dx in 0..bar.min(self.img.width() - 4) {
+            for dy in 0..3 {
+                self.img.put_pixel(4 + dx, y + 12 + dy, Rgb([0, 0, 0]));
+            }
+        }
+        let label = if metres < 1.0 {
+            format!("{metres} m")
+        } else {
+            format!("{metres:.0} m")
+        };
+        draw_text(&mut self.img, 4, y, &label, scale, [0, 0, 0]);
+        let mut x = 4 + bar.max(text_width(&label, scale)) + 12;
+        for (colour, text) in std::mem::take(&mut self.legend) {
+            for dy in 0..text_height(scale) {
+                for dx in 0..8 {
+                    if x + dx < self.img.width() {
+                        self.img.put_pixel(x + dx, y + dy, Rgb(colour));
+                    }
+                }
+            }
+            draw_text(&mut self.img, x + 11, y, &text, scale, [0, 0, 0]);
+            x += 11 + text_width(&text, scale) + 10;
+        }
+        draw_text(&mut self.img, 4, y + 18, title, 1, [60, 60, 60]);
+        self.img
+    }
+}
+
+/// Writes `img` as PNG to `path`, atomically.
+pub fn save_png(img: &RgbImage, path: &Path) -> Result<()> {
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|e| crate::Error::output(path, std::io::Error::other(e)))?;
+    write_file_atomically(path, &bytes)
+}
+
+/// The geometry of a picture of `map` alone: its own grid, axis-aligned.
+pub fn frame_of(map: &OccupancyGrid) -> GridGeometry {
+    *map.geometry()
+}
