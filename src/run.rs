@@ -129,6 +129,53 @@ pub struct Report {
     pub world: WorldReport,
     /// The robots.
     pub robots: Vec<RobotReport>,
+    /// The global map (`global.yaml`): every robot's final map merged by the merge engine, in
+    /// the first robot's map frame.
+    pub global: GlobalReport,
+    /// Every pair of robots' final maps: what the merge engine found, against the truth.
+    pub merges: Vec<MergeLine>,
+}
+
+/// The global map's lines of the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct GlobalReport {
+    /// The robots whose maps joined.
+    pub merged: Vec<String>,
+    /// Cell size (m).
+    pub resolution: f64,
+    /// Cells.
+    pub width: usize,
+    /// Cells.
+    pub height: usize,
+    /// Against the truth, placed by the first robot's true start pose.
+    pub map: MapScore,
+}
+
+/// One pair of robots' maps.
+#[derive(Debug, Clone, Serialize)]
+pub struct MergeLine {
+    /// First robot (the reference frame of the pair).
+    pub a: String,
+    /// Second robot.
+    pub b: String,
+    /// `aligned`, `ambiguous` or `rejected`.
+    pub status: crate::merge::AlignStatus,
+    /// In a sentence.
+    pub reason: String,
+    /// The transform found (pose of b's map frame in a's), if aligned.
+    pub found: Option<JsonPose>,
+    /// The true transform (from the true start poses).
+    pub truth: JsonPose,
+    /// Rotation error of the transform found (degrees).
+    pub rotation_error_deg: Option<f64>,
+    /// Translation error (m).
+    pub translation_error_m: Option<f64>,
+    /// Acceptance index of the best hypothesis.
+    pub acceptance: Option<f64>,
+    /// Cells known in both.
+    pub overlap_cells: Option<usize>,
+    /// Alignment time (ms).
+    pub millis: f64,
 }
 
 /// Runs `scenario` to its end and writes its outputs; returns the report.
@@ -280,6 +327,16 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         &sim,
         &true_paths,
     )?;
+    let starts: Vec<Pose2> = (0..names.len()).map(|i| sim.robot_spec(i).start).collect();
+    let (global, merges) = merge_robot_maps(
+        &staged,
+        &names,
+        &slams,
+        &robot_maps,
+        &truth_grid,
+        &starts,
+        scenario.global_resolution,
+    )?;
     let sim_seconds = sim.time();
     let report = Report {
         scenario: scenario.name.clone(),
@@ -313,6 +370,8 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
                 }
             })
             .collect(),
+        global,
+        merges,
     };
     let json = serde_json::to_string_pretty(&report).expect("report serialises");
     let report_path = staged.path("report.json")?;
@@ -338,7 +397,7 @@ fn write_pictures(
     for (i, name) in names.iter().enumerate() {
         let colour = ROBOT_COLOURS[i % ROBOT_COLOURS.len()];
         let poses: Vec<Pose2> = slams[i].trajectory().iter().map(|p| p.pose).collect();
-        let mut p = Picture::new(*maps[i].geometry());
+        let mut p = Picture::new(crate::pictures::known_part(&maps[i], 10));
         p.map(&maps[i], &Pose2::identity())
             .trajectory(&poses, colour, &format!("{name} slam"));
         save_png(
@@ -361,6 +420,81 @@ fn write_pictures(
         &p.finish("truth with true trajectories"),
         &dir.join("truth_trajectories.png"),
     )
+}
+
+/// The robots' final maps merged by the merge engine: `global.yaml`, `pictures/global.png`, and
+/// the report's `global` and `merges`.
+fn merge_robot_maps(
+    staged: &StagedDir,
+    names: &[String],
+    slams: &[GridSlam],
+    maps: &[OccupancyGrid],
+    truth: &OccupancyGrid,
+    starts: &[Pose2],
+    resolution: f64,
+) -> Result<(GlobalReport, Vec<MergeLine>)> {
+    use crate::merge::command::merge_maps;
+    use crate::merge::{AlignOptions, FusionRule};
+    use crate::pictures::{Picture, ROBOT_COLOURS, save_png};
+    use crate::score::transform_error;
+    let outcome = merge_maps(maps, &AlignOptions::default(), resolution, FusionRule::Max)?;
+    MapServerMap::from_occupancy(&outcome.fused).save(&staged.path("global.yaml")?, None)?;
+    let merges = outcome
+        .alignments
+        .iter()
+        .map(|((a, b), al, millis)| {
+            let truth_t = starts[*a].inverse() * starts[*b];
+            let found = al.transform();
+            let errors = found.map(|f| transform_error(&f, &truth_t));
+            MergeLine {
+                a: names[*a].clone(),
+                b: names[*b].clone(),
+                status: al.status,
+                reason: al.reason.clone(),
+                found: found.as_ref().map(JsonPose::from),
+                truth: JsonPose::from(&truth_t),
+                rotation_error_deg: errors.map(|e| e.0),
+                translation_error_m: errors.map(|e| e.1),
+                acceptance: al.hypotheses.first().map(|h| h.acceptance),
+                overlap_cells: al.hypotheses.first().map(|h| h.overlap_cells),
+                millis: *millis,
+            }
+        })
+        .collect();
+    let mut p = Picture::new(crate::pictures::known_part(&outcome.fused, 20));
+    p.map(&outcome.fused, &Pose2::identity());
+    for (i, name) in names.iter().enumerate() {
+        if let Some(placed) = outcome.joined.poses[i] {
+            let poses: Vec<Pose2> = slams[i]
+                .trajectory()
+                .iter()
+                .map(|t| placed * t.pose)
+                .collect();
+            p.trajectory(&poses, ROBOT_COLOURS[i % ROBOT_COLOURS.len()], name);
+        }
+    }
+    let dir = staged.path("pictures")?;
+    save_png(
+        &p.finish(&format!(
+            "global map at {resolution} m, frame of {}",
+            names[0]
+        )),
+        &dir.join("global.png"),
+    )?;
+    let g = *outcome.fused.geometry();
+    let global = GlobalReport {
+        merged: names
+            .iter()
+            .zip(&outcome.joined.poses)
+            .filter(|(_, p)| p.is_some())
+            .map(|(n, _)| n.clone())
+            .collect(),
+        resolution: g.resolution(),
+        width: g.width(),
+        height: g.height(),
+        map: score_map(&outcome.fused, &starts[0], truth),
+    };
+    Ok((global, merges))
 }
 
 fn slam_report(slam: &GridSlam, truth: &[Pose2], odometry: &[Pose2]) -> SlamReport {

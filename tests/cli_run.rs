@@ -40,6 +40,14 @@ fn run_writes_every_output_and_a_report() {
         "trajectories.csv",
         "scans.log",
         "report.json",
+        "global.yaml",
+        "global.pgm",
+        "robots/a/map.yaml",
+        "robots/b/trajectory.csv",
+        "pictures/global.png",
+        "pictures/a_map.png",
+        "pictures/b_vs_truth.png",
+        "pictures/truth_trajectories.png",
     ] {
         assert!(res.join(f).is_file(), "{f} missing");
     }
@@ -58,6 +66,15 @@ fn run_writes_every_output_and_a_report() {
             < 1e-12
     );
     assert!(robots[0]["distance_m"].as_f64().unwrap() > 0.4);
+    for r in robots {
+        assert!(r["map"]["occupied_tol1"]["f1"].as_f64().is_some());
+        assert!(r["slam"]["ate"]["rmse_m"].as_f64().is_some());
+    }
+    assert!(report["global"]["map"]["coverage"].as_f64().is_some());
+    let merges = report["merges"].as_array().unwrap();
+    assert_eq!(merges.len(), 1);
+    assert_eq!(merges[0]["a"], "a");
+    assert!(merges[0]["truth"]["x"].as_f64().is_some());
     assert_eq!(robots[1]["distance_m"].as_f64().unwrap(), 0.0);
     // 3 s at dt 0.1: 31 rows per robot (t = 0 included), 30 scans per robot.
     let rows = std::fs::read_to_string(res.join("trajectories.csv"))
@@ -90,11 +107,19 @@ fn same_scenario_and_seed_give_byte_identical_outputs() {
     let robot_files = ["map.yaml", "map.pgm", "trajectory.csv"]
         .iter()
         .flat_map(|f| ["a", "b"].map(|r| format!("robots/{r}/{f}")));
-    let files: Vec<String> = ["truth.yaml", "truth.pgm", "trajectories.csv", "scans.log"]
-        .iter()
-        .map(|s| s.to_string())
-        .chain(robot_files)
-        .collect();
+    let files: Vec<String> = [
+        "truth.yaml",
+        "truth.pgm",
+        "trajectories.csv",
+        "scans.log",
+        "global.yaml",
+        "global.pgm",
+        "pictures/global.png",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain(robot_files)
+    .collect();
     for f in &files {
         let f = f.as_str();
         let read = |d: &str| std::fs::read(env.path().join(d).join(f)).unwrap();

@@ -311,6 +311,10 @@ fn the_harness_refuses_every_pair_of_different_places_and_merges_most_overlappin
         .into_iter()
         .filter(|s| ["classroom", "cave", "autolab", "willow"].contains(&s.name.as_str()))
         .collect();
+    if sources.len() < 4 {
+        eprintln!("shared data missing: skipped");
+        return;
+    }
     let all = cases(&sources, 1, 3, 42);
     let results: Vec<_> = all
         .iter()

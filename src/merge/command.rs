@@ -4,7 +4,7 @@
 
 use super::align::{AlignOptions, AlignStatus, Alignment, Hypothesis, align};
 use super::fuse::{FusionRule, fuse};
-use super::multi::{LoopCheck, edges, join};
+use super::multi::{Joined, LoopCheck, edges, join};
 use crate::error::{Error, Result};
 use crate::grid::resample::PlacedGrid;
 use crate::grid::{CellState, MapServerMap, OccupancyGrid};
@@ -153,6 +153,65 @@ pub fn load_input(path: &Path, max_cells: usize) -> Result<OccupancyGrid> {
     Ok(grid)
 }
 
+/// What merging grids produced.
+#[derive(Debug, Clone)]
+pub struct MergeOutcome {
+    /// Every pair (a < b) with its alignment and the time it took (ms).
+    pub alignments: Vec<((usize, usize), Alignment, f64)>,
+    /// Where each map joined map 0.
+    pub joined: Joined,
+    /// The fused map, in map 0's frame.
+    pub fused: OccupancyGrid,
+}
+
+/// The finest cell size among `maps`.
+pub fn finest_resolution(maps: &[OccupancyGrid]) -> f64 {
+    maps.iter()
+        .map(|m| m.geometry().resolution())
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Aligns every pair of `maps`, joins them to map 0 and fuses those that joined at `resolution`.
+pub fn merge_maps(
+    maps: &[OccupancyGrid],
+    options: &AlignOptions,
+    resolution: f64,
+    rule: FusionRule,
+) -> Result<MergeOutcome> {
+    let mut alignments = Vec::new();
+    for a in 0..maps.len() {
+        for b in a + 1..maps.len() {
+            let started = Instant::now();
+            let al = align(&maps[a], &maps[b], options, None);
+            alignments.push(((a, b), al, started.elapsed().as_secs_f64() * 1e3));
+        }
+    }
+    let finest = finest_resolution(maps);
+    let pair_edges: Vec<_> = alignments
+        .iter()
+        .map(|(k, al, _)| (*k, al.clone()))
+        .collect();
+    let joined = join(
+        maps.len(),
+        &edges(&pair_edges),
+        2.0 * finest.max(0.05),
+        2f64.to_radians(),
+    );
+    let placed: Vec<PlacedGrid> = maps
+        .iter()
+        .zip(&joined.poses)
+        .filter_map(|(m, p)| p.map(|pose| PlacedGrid { grid: m, pose }))
+        .collect();
+    let fused = fuse(&placed, resolution, rule).ok_or_else(|| {
+        Error::bad_input("--resolution", "the merged map would be empty or too large")
+    })?;
+    Ok(MergeOutcome {
+        alignments,
+        joined,
+        fused,
+    })
+}
+
 /// Runs the merge; see the module doc.
 pub fn merge_files(files: &[PathBuf], opts: &MergeOptions) -> Result<MergeReport> {
     if files.len() < 2 {
@@ -175,42 +234,26 @@ pub fn merge_files(files: &[PathBuf], opts: &MergeOptions) -> Result<MergeReport
         .iter()
         .map(|f| load_input(f, opts.max_cells))
         .collect::<Result<_>>()?;
-    let mut pairs = Vec::new();
-    let mut alignments: Vec<((usize, usize), Alignment)> = Vec::new();
-    for a in 0..maps.len() {
-        for b in a + 1..maps.len() {
-            let started = Instant::now();
-            let al = align(&maps[a], &maps[b], &opts.align, None);
-            pairs.push(PairReport {
-                a,
-                b,
-                status: al.status,
-                reason: al.reason.clone(),
-                hypotheses: al.hypotheses.iter().take(5).copied().collect(),
-                millis: started.elapsed().as_secs_f64() * 1e3,
-            });
-            alignments.push(((a, b), al));
-        }
-    }
-    let finest = maps
+    let resolution = opts.resolution.unwrap_or_else(|| finest_resolution(&maps));
+    let outcome = merge_maps(&maps, &opts.align, resolution, opts.rule)?;
+    let MergeOutcome {
+        alignments,
+        joined,
+        fused,
+    } = outcome;
+    let pairs: Vec<PairReport> = alignments
         .iter()
-        .map(|m| m.geometry().resolution())
-        .fold(f64::INFINITY, f64::min);
-    let joined = join(
-        maps.len(),
-        &edges(&alignments),
-        2.0 * finest.max(0.05),
-        2f64.to_radians(),
-    );
-    let placed: Vec<PlacedGrid> = maps
-        .iter()
-        .zip(&joined.poses)
-        .filter_map(|(m, p)| p.map(|pose| PlacedGrid { grid: m, pose }))
+        .map(|((a, b), al, millis)| PairReport {
+            a: *a,
+            b: *b,
+            status: al.status,
+            reason: al.reason.clone(),
+            hypotheses: al.hypotheses.iter().take(5).copied().collect(),
+            millis: *millis,
+        })
         .collect();
-    let resolution = opts.resolution.unwrap_or(finest);
-    let fused = fuse(&placed, resolution, opts.rule).ok_or_else(|| {
-        Error::bad_input("--resolution", "the merged map would be empty or too large")
-    })?;
+    let alignments: Vec<((usize, usize), Alignment)> =
+        alignments.into_iter().map(|(k, al, _)| (k, al)).collect();
     let transforms = (0..maps.len())
         .map(|i| {
             let pose = joined.poses[i];

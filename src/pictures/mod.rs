@@ -258,7 +258,32 @@ pub fn save_png(img: &RgbImage, path: &Path) -> Result<()> {
     write_file_atomically(path, &bytes)
 }
 
-/// The geometry of a picture of `map` alone: its own grid, axis-aligned.
-pub fn frame_of(map: &OccupancyGrid) -> GridGeometry {
-    *map.geometry()
+/// The part of `map`'s grid that holds known cells, with a margin of `margin` cells (the whole grid
+/// if nothing is known): pictures of mostly unexplored preallocated maps stay small.
+pub fn known_part(map: &OccupancyGrid, margin: usize) -> GridGeometry {
+    let g = map.geometry();
+    let (mut c0, mut r0, mut c1, mut r1) = (usize::MAX, usize::MAX, 0, 0);
+    for i in 0..g.len() {
+        if map.state(i) != CellState::Unknown {
+            let (c, r) = g.col_row(i);
+            (c0, r0, c1, r1) = (c0.min(c), r0.min(r), c1.max(c), r1.max(r));
+        }
+    }
+    if c0 == usize::MAX {
+        return *g;
+    }
+    let (c0, r0) = (c0.saturating_sub(margin), r0.saturating_sub(margin));
+    let (c1, r1) = (
+        (c1 + margin).min(g.width() - 1),
+        (r1 + margin).min(g.height() - 1),
+    );
+    let corner =
+        g.origin() * nalgebra::Point2::new(c0 as f64 * g.resolution(), r0 as f64 * g.resolution());
+    GridGeometry::new(
+        g.resolution(),
+        crate::pose::pose(corner.x, corner.y, g.origin_yaw()),
+        c1 - c0 + 1,
+        r1 - r0 + 1,
+    )
+    .expect("a part of a valid grid")
 }

@@ -219,6 +219,9 @@ pub struct Scenario {
     pub robots: Vec<RobotSpec>,
     /// True for a scenario compiled into the binary (its world is drawn in code).
     pub builtin: bool,
+    /// Cell size of the global (merged) map (m); the `global_resolution` key, default 0.01 as in
+    /// the seed.
+    pub global_resolution: f64,
 }
 
 #[derive(Deserialize)]
@@ -231,6 +234,7 @@ struct ScenarioFile {
     duration: Option<f64>,
     #[serde(default)]
     seed: u64,
+    global_resolution: Option<f64>,
     #[serde(default)]
     robots: Vec<RobotFile>,
 }
@@ -393,6 +397,8 @@ impl Scenario {
             seed: file.seed,
             robots,
             builtin: false,
+            global_resolution: c
+                .positive("global_resolution", file.global_resolution.unwrap_or(0.01))?,
         })
     }
 

@@ -4,5 +4,7 @@ pub mod metrics;
 pub mod trajectory;
 
 pub use metrics::{MapScore, score_map};
-pub use trajectory::{AbsoluteError, RelativeError, absolute_error, relative_error};
+pub use trajectory::{
+    AbsoluteError, RelativeError, absolute_error, relative_error, transform_error,
+};
 pub mod command;

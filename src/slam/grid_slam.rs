@@ -149,6 +149,8 @@ pub struct TrajectoryPoint {
 
 /// Pyramid levels of the likelihood field: enough for windows of up to 2^4 cells a side.
 const FIELD_DEPTH: usize = 4;
+/// Points of a scan the correlative search uses at most (every k-th return).
+const SEARCH_POINTS: usize = 180;
 /// Cells added around the scan when a growing map has to grow.
 const GROW_MARGIN_M: f64 = 2.0;
 
@@ -168,6 +170,7 @@ pub struct GridSlam {
     trajectory: Vec<TrajectoryPoint>,
     since_rebuild: usize,
     points: Vec<Point2<f64>>,
+    search_points: Vec<Point2<f64>>,
     beams: Vec<Beam>,
     hits: Vec<usize>,
 }
@@ -189,6 +192,7 @@ impl GridSlam {
             trajectory: Vec::new(),
             since_rebuild: 0,
             points: Vec::new(),
+            search_points: Vec::new(),
             beams: Vec::new(),
             hits: Vec::new(),
         }
@@ -247,10 +251,16 @@ impl GridSlam {
             let local_score = GaussNewtonRefiner::score(field, &self.points, &local);
             if local_score >= self.options.local_accept_score {
                 (estimate, score) = (local, Some(local_score));
-            } else if let Some(m) = self
-                .matcher
-                .best_match(field, &self.points, &predicted, &prior)
-            {
+            } else if let Some(m) = {
+                // The search's cost grows with the points; an even subset keeps the scan's shape
+                // and the refinement below uses them all.
+                let stride = self.points.len().div_ceil(SEARCH_POINTS);
+                self.search_points.clear();
+                self.search_points
+                    .extend(self.points.iter().step_by(stride).copied());
+                self.matcher
+                    .best_match(field, &self.search_points, &predicted, &prior)
+            } {
                 let refined = self.refiner.refine(field, &self.points, &m.pose);
                 let refined_score = GaussNewtonRefiner::score(field, &self.points, &refined);
                 (estimate, score) = if refined_score >= local_score {
