@@ -107,6 +107,17 @@ pub fn relative_error(
     })
 }
 
+/// How far a found transform is from the true one: (rotation error in degrees, translation error
+/// in metres), the translation compared in the common (first) frame.
+pub fn transform_error(found: &Pose2, truth: &Pose2) -> (f64, f64) {
+    let (fx, fy, ft) = xy_theta(found);
+    let (tx, ty, tt) = xy_theta(truth);
+    (
+        crate::pose::angle_distance(ft, tt).to_degrees(),
+        (fx - tx).hypot(fy - ty),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -167,15 +178,4 @@ mod tests {
         assert!((r.mean_translation_m - expected).abs() < 1e-9, "{r:?}");
         assert!((r.mean_rotation_deg - 0.1f64.to_degrees() * 5.0 / 35.0).abs() < 1e-6);
     }
-}
-
-/// How far a found transform is from the true one: (rotation error in degrees, translation error
-/// in metres), the translation compared in the common (first) frame.
-pub fn transform_error(found: &Pose2, truth: &Pose2) -> (f64, f64) {
-    let (fx, fy, ft) = xy_theta(found);
-    let (tx, ty, tt) = xy_theta(truth);
-    (
-        crate::pose::angle_distance(ft, tt).to_degrees(),
-        (fx - tx).hypot(fy - ty),
-    )
 }
