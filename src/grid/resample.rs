@@ -71,15 +71,113 @@ impl<'a> PlacedGrid<'a> {
         (state, if most > 0.0 { most } else { least })
     }
 
-    /// The source's state in every cell of `target`.
+    /// The source's state in every cell of `target` (the same rule as [`Self::look_up`]).
+    ///
+    /// The map from target cell coordinates to source cell coordinates is affine, so it is
+    /// evaluated once and then stepped: no per-look pose algebra (scoring a 3329 × 2177 global map
+    /// looks up 29 million points).
     pub fn states_on(&self, target: &GridGeometry) -> Vec<CellState> {
         let k = self.looks_per_axis(target);
+        let g = self.grid.geometry();
+        let source = self.grid.states();
+        let to_source = self.pose.inverse();
+        let at = |u: f64, v: f64| -> (f64, f64) {
+            g.to_cell_coords(&(to_source * target.from_cell_coords(u, v)))
+        };
+        let origin = at(0.0, 0.0);
+        let (du, dv) = {
+            let a = at(1.0, 0.0);
+            let b = at(0.0, 1.0);
+            (
+                (a.0 - origin.0, a.1 - origin.1),
+                (b.0 - origin.0, b.1 - origin.1),
+            )
+        };
+        let (w, h) = (g.width() as f64, g.height() as f64);
+        let offsets: Vec<(f64, f64)> = (0..k * k)
+            .map(|i| {
+                let (sx, sy) = ((i % k) as f64 + 0.5, (i / k) as f64 + 0.5);
+                let (u, v) = (sx / k as f64, sy / k as f64);
+                (u * du.0 + v * dv.0, u * du.1 + v * dv.1)
+            })
+            .collect();
         let mut out = Vec::with_capacity(target.len());
         for row in 0..target.height() {
+            let r = row as f64;
+            let (rx, ry) = (origin.0 + r * dv.0, origin.1 + r * dv.1);
             for col in 0..target.width() {
-                out.push(self.look_up(target, col, row, k).0);
+                let c = col as f64;
+                let (x, y) = (rx + c * du.0, ry + c * du.1);
+                let mut state = CellState::Unknown;
+                for &(ox, oy) in &offsets {
+                    let (sx, sy) = (x + ox, y + oy);
+                    if sx < 0.0 || sy < 0.0 || sx >= w || sy >= h {
+                        continue;
+                    }
+                    let i = sy as usize * g.width() + sx as usize;
+                    state = max_rule(state, source[i]);
+                    if state == CellState::Occupied {
+                        break;
+                    }
+                }
+                out.push(state);
             }
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pose::pose;
+    use rand::{RngExt, SeedableRng};
+
+    #[test]
+    fn stepped_states_equal_the_looks_one_by_one() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for case in 0..20 {
+            let g = GridGeometry::new(0.05, pose(-1.0, 0.5, 0.3), 37, 23).unwrap();
+            let states: Vec<CellState> = (0..g.len())
+                .map(|_| match rng.random_range(0..3) {
+                    0 => CellState::Unknown,
+                    1 => CellState::Free,
+                    _ => CellState::Occupied,
+                })
+                .collect();
+            let grid = OccupancyGrid::from_states(g, &states);
+            let placed = PlacedGrid {
+                grid: &grid,
+                pose: pose(
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-3.0..3.0),
+                ),
+            };
+            let res = [0.02, 0.05, 0.11][case % 3];
+            let target = GridGeometry::new(
+                res,
+                pose(-2.0, -2.0, 0.0),
+                (4.0 / res) as usize,
+                (4.0 / res) as usize,
+            )
+            .unwrap();
+            let k = placed.looks_per_axis(&target);
+            let fast = placed.states_on(&target);
+            let mut differ = 0;
+            for row in 0..target.height() {
+                for col in 0..target.width() {
+                    if fast[row * target.width() + col] != placed.look_up(&target, col, row, k).0 {
+                        differ += 1;
+                    }
+                }
+            }
+            // Only looks within rounding of a cell border may fall the other way.
+            assert!(
+                differ * 1000 <= target.len(),
+                "case {case}: {differ} of {}",
+                target.len()
+            );
+        }
     }
 }
