@@ -287,4 +287,28 @@ mod tests {
         assert_eq!(s.occupied, ClassScore::new(1, 1, 1));
         assert!((s.coverage - 1.0).abs() < 1e-12);
     }
+
+    #[test]
+    fn a_wall_two_cells_off_needs_the_two_cell_tolerance_and_shows_in_every_distance() {
+        // 6 × 6 cells of 0.1 m: the truth has a wall along column 1, the map along column 3,
+        // and both know every cell.
+        let wall_at = |x: usize| -> Vec<CellState> {
+            (0..36).map(|i| if i % 6 == x { O } else { F }).collect()
+        };
+        let t = grid(0.1, 6, &wall_at(1));
+        let m = grid(0.1, 6, &wall_at(3));
+        let s = score_map(&m, &Pose2::identity(), &t);
+        assert_eq!(s.occupied_tol1.f1, 0.0);
+        assert_eq!(s.occupied_tol2.f1, 1.0);
+        for d in [
+            s.chamfer_map_to_truth_m,
+            s.chamfer_truth_to_map_m,
+            s.hausdorff95_map_to_truth_m,
+            s.hausdorff95_truth_to_map_m,
+        ] {
+            assert!((d - 0.2).abs() < 1e-6, "{d}");
+        }
+        // Six wall cells of the truth are free in the map, of 30 free map cells.
+        assert!((s.false_free_rate - 6.0 / 30.0).abs() < 1e-12);
+    }
 }

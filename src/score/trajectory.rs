@@ -178,4 +178,11 @@ mod tests {
         assert!((r.mean_translation_m - expected).abs() < 1e-9, "{r:?}");
         assert!((r.mean_rotation_deg - 0.1f64.to_degrees() * 5.0 / 35.0).abs() < 1e-6);
     }
+
+    #[test]
+    fn transform_error_is_rotation_in_degrees_and_translation_in_metres() {
+        let (r, t) = transform_error(&pose(1.0, 2.0, 3.1), &pose(1.3, 1.6, -3.1));
+        assert!((r - (2.0 * PI - 6.2).to_degrees()).abs() < 1e-9);
+        assert!((t - 0.5).abs() < 1e-12);
+    }
 }
