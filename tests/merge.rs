@@ -325,7 +325,9 @@ fn the_harness_refuses_every_pair_of_different_places_and_merges_most_overlappin
         .filter(|r| r.band == "different places")
         .collect();
     assert!(different.len() >= 3);
-    assert!(different.iter().all(|r| r.outcome == Outcome::Refused));
+    for r in &different {
+        assert_eq!(r.outcome, Outcome::Refused, "{}: {:?}", r.label, r.best);
+    }
     let wide: Vec<_> = results
         .iter()
         .filter(|r| r.band == "60-80%" || r.band == "80-90%")

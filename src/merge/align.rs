@@ -35,9 +35,9 @@ pub struct AlignOptions {
     pub rotation_peaks: usize,
     /// Local maxima kept per rotation. Default 4.
     pub hypotheses_per_rotation: usize,
-    /// Candidates refined at full resolution. Default 20.
+    /// Candidates refined at full resolution. Default 10.
     pub refined: usize,
-    /// Least acceptance index (agree / (agree + disagree)). Default 0.93.
+    /// Least acceptance index (agree / (agree + disagree)). Default 0.95.
     pub min_acceptance: f64,
     /// Least share of B's wall inside A's known area that lies on A's walls. Default 0.85.
     pub min_wall_match: f64,
@@ -45,7 +45,7 @@ pub struct AlignOptions {
     pub min_overlap_m2: f64,
     /// Least length of matched wall (m). Default 3.
     pub min_matched_wall_m: f64,
-    /// Least score (m of wall, net of contradictions: see [`Hypothesis::score`]). Default 8.
+    /// Least score (m of wall, net of contradictions: see [`Hypothesis::score`]). Default 6.
     pub min_score_m: f64,
     /// A second distinct valid transform scoring at least this share of the best makes the pair
     /// ambiguous (not merged). Default 0.75.
@@ -58,12 +58,12 @@ impl Default for AlignOptions {
             coarse_resolution: None,
             rotation_peaks: 6,
             hypotheses_per_rotation: 4,
-            refined: 20,
-            min_acceptance: 0.93,
+            refined: 10,
+            min_acceptance: 0.95,
             min_wall_match: 0.85,
             min_overlap_m2: 2.0,
             min_matched_wall_m: 3.0,
-            min_score_m: 8.0,
+            min_score_m: 6.0,
             ambiguity_ratio: 0.75,
         }
     }
@@ -96,6 +96,8 @@ pub struct Hypothesis {
     pub score: f64,
     /// Passes every threshold.
     pub valid: bool,
+    /// Mean likelihood-field value of B's walls on A's finest field (what refinement maximised).
+    pub fit: f64,
 }
 
 /// The verdict on a pair.
@@ -186,8 +188,10 @@ fn bounding_box(points: &[Point2<f64>]) -> (Point2<f64>, Point2<f64>) {
 }
 
 const SPECTRUM_BINS: usize = 180;
-/// Wall points the global search uses at most.
-const MAX_SEARCH_POINTS: usize = 300;
+/// Wall points the global search uses at most (the harness measured no loss from 300 to 100).
+const GLOBAL_SEARCH_POINTS: usize = 100;
+/// Wall points the local refinement search uses at most.
+const LOCAL_SEARCH_POINTS: usize = 300;
 /// Levels of the coarse field's pyramid at most (blocks of 2^8 cells: 25 m at 0.1 m).
 const MAX_DEPTH: usize = 8;
 /// How many metres of matched wall a metre of contradicting wall cancels in a hypothesis' score:
@@ -236,7 +240,7 @@ pub fn align(
     field_coarse.penalise_free(&a_coarse, FREE_PENALTY);
     field_coarse.freeze();
     let field_fine = LikelihoodField::of_map(&a_fine, 1.5, 3);
-    let stride_fine = pb_fine.len().div_ceil(MAX_SEARCH_POINTS);
+    let stride_fine = pb_fine.len().div_ceil(LOCAL_SEARCH_POINTS);
     let pb_fine_search: Vec<Point2<f64>> = pb_fine.iter().step_by(stride_fine).copied().collect();
     // The last refinement runs on the finer input's cells (the same kernel width in metres), with
     // every wall cell of B: the coarser map's cells quantise, but their mean does not.
@@ -275,7 +279,7 @@ pub fn align(
         min_score: 0.0,
     });
     // The global search's cost grows with the points; an even subset keeps its shape.
-    let stride = pb_coarse.len().div_ceil(MAX_SEARCH_POINTS);
+    let stride = pb_coarse.len().div_ceil(GLOBAL_SEARCH_POINTS);
     let pb_search: Vec<Point2<f64>> = pb_coarse.iter().step_by(stride).copied().collect();
     let mut coarse_hits = Vec::new();
     for &phi in &rotations {
@@ -325,13 +329,19 @@ pub fn align(
         if let Some(field) = &field_native {
             refined = refiner.refine(field, &pb_native, &refined);
         }
-        let h = verify(&a_fine, &b_fine, &field_fine, &pb_fine, &refined, options);
+        let mut h = verify(&a_fine, &b_fine, &field_fine, &pb_fine, &refined, options);
+        h.fit = match &field_native {
+            Some(field) => GaussNewtonRefiner::score(field, &pb_native, &refined),
+            None => GaussNewtonRefiner::score(&field_fine, &pb_fine, &refined),
+        };
+        // Two refinements of one basin: the verification figures cannot tell a degree apart, the
+        // fit on the finest field can.
         let duplicate = hypotheses.iter_mut().find(|o| {
             (o.transform.translation.vector - h.transform.translation.vector).norm() < 2.0 * coarse
                 && angle_distance(o.theta, h.theta) < 2f64.to_radians()
         });
         match duplicate {
-            Some(o) if o.score >= h.score => {}
+            Some(o) if o.fit >= h.fit => {}
             Some(o) => *o = h,
             None => hypotheses.push(h),
         }
@@ -432,5 +442,6 @@ fn verify(
         matched_wall_m,
         score,
         valid,
+        fit: 0.0,
     }
 }

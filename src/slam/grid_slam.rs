@@ -149,6 +149,9 @@ pub struct TrajectoryPoint {
 
 /// Pyramid levels of the likelihood field: enough for windows of up to 2^4 cells a side.
 const FIELD_DEPTH: usize = 4;
+/// Odometry motion below which a scan is not matched (m, rad).
+const STILL_M: f64 = 1e-4;
+const STILL_RAD: f64 = 1e-4;
 /// Points of a scan the correlative search uses at most (every k-th return).
 const SEARCH_POINTS: usize = 180;
 /// Cells added around the scan when a growing map has to grow.
@@ -242,8 +245,13 @@ impl GridSlam {
         }
         let mut score = None;
         let mut estimate = predicted;
+        // Odometry noise grows with motion (the motion model): a robot whose odometry did not move
+        // has not moved, and matching could only add jitter (a teammate driving past, say).
+        let still =
+            delta.translation.vector.norm() < STILL_M && delta.rotation.angle().abs() < STILL_RAD;
         if let Some(field) = &self.field
             && self.points.len() >= 10
+            && !still
         {
             // Hector's way first: a local refinement from the odometry prediction. Only when that
             // does not fit well does the (much dearer) correlative search look further.
