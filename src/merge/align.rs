@@ -321,18 +321,32 @@ pub fn align(
         tolerance: 1e-6,
     });
     let mut hypotheses: Vec<Hypothesis> = Vec::new();
+    // Refinement turns B about its own centre: about B's frame origin (a map corner, often metres
+    // away) a small rotation drags a large translation with it, which the local search window and
+    // the Gauss–Newton step limit would cut short.
+    let to_centre = pose(b_centre.x, b_centre.y, 0.0);
+    let from_centre = to_centre.inverse();
+    let centred_points =
+        |p: &[Point2<f64>]| -> Vec<Point2<f64>> { p.iter().map(|q| from_centre * q).collect() };
+    let (fine_c, fine_search_c, native_c) = (
+        centred_points(&pb_fine),
+        centred_points(&pb_fine_search),
+        centred_points(&pb_native),
+    );
     for hit in &coarse_hits {
+        let start = hit.pose * to_centre;
         let lattice = local
-            .best_match(&field_fine, &pb_fine_search, &hit.pose, &NO_PRIOR)
-            .map_or(hit.pose, |m| m.pose);
-        let mut refined = refiner.refine(&field_fine, &pb_fine, &lattice);
+            .best_match(&field_fine, &fine_search_c, &start, &NO_PRIOR)
+            .map_or(start, |m| m.pose);
+        let mut refined_c = refiner.refine(&field_fine, &fine_c, &lattice);
         if let Some(field) = &field_native {
-            refined = refiner.refine(field, &pb_native, &refined);
+            refined_c = refiner.refine(field, &native_c, &refined_c);
         }
+        let refined = refined_c * from_centre;
         let mut h = verify(&a_fine, &b_fine, &field_fine, &pb_fine, &refined, options);
         h.fit = match &field_native {
-            Some(field) => GaussNewtonRefiner::score(field, &pb_native, &refined),
-            None => GaussNewtonRefiner::score(&field_fine, &pb_fine, &refined),
+            Some(field) => GaussNewtonRefiner::score(field, &native_c, &refined_c),
+            None => GaussNewtonRefiner::score(&field_fine, &fine_c, &refined_c),
         };
         // Two refinements of one basin: the verification figures cannot tell a degree apart, the
         // fit on the finest field can.
