@@ -33,27 +33,38 @@ impl Agreement {
 }
 
 /// Agreement of `b` placed in `a`'s frame by `b_in_a` (the pose of `b`'s frame in `a`'s frame).
-/// Each known cell of `b` is compared with the cell of `a` under its centre.
+/// Each known cell of `b` is compared with the cell of `a` under its centre. (The map from `b`'s
+/// cell indices to `a`'s cell coordinates is affine: it is stepped, not recomputed per cell.)
 pub fn agreement(a: &OccupancyGrid, b: &OccupancyGrid, b_in_a: &Pose2) -> Agreement {
     let (ga, gb) = (a.geometry(), b.geometry());
     let mut result = Agreement {
         agree: 0,
         disagree: 0,
     };
-    for index in 0..gb.len() {
-        let sb = b.state(index);
-        if sb == CellState::Unknown {
-            continue;
-        }
-        let (col, row) = gb.col_row(index);
-        let p = b_in_a * gb.cell_center(col, row);
-        let Some((ca, ra)) = ga.cell_of(&p) else {
-            continue;
-        };
-        match a.state(ga.index(ca, ra)) {
-            CellState::Unknown => {}
-            sa if sa == sb => result.agree += 1,
-            _ => result.disagree += 1,
+    let at = |c: f64, r: f64| ga.to_cell_coords(&(b_in_a * gb.from_cell_coords(c + 0.5, r + 0.5)));
+    let o = at(0.0, 0.0);
+    let (dc, dr) = {
+        let x = at(1.0, 0.0);
+        let y = at(0.0, 1.0);
+        ((x.0 - o.0, x.1 - o.1), (y.0 - o.0, y.1 - o.1))
+    };
+    let (wa, ha) = (ga.width() as f64, ga.height() as f64);
+    for row in 0..gb.height() {
+        let (rx, ry) = (o.0 + row as f64 * dr.0, o.1 + row as f64 * dr.1);
+        for col in 0..gb.width() {
+            let sb = b.state(gb.index(col, row));
+            if sb == CellState::Unknown {
+                continue;
+            }
+            let (x, y) = (rx + col as f64 * dc.0, ry + col as f64 * dc.1);
+            if x < 0.0 || y < 0.0 || x >= wa || y >= ha {
+                continue;
+            }
+            match a.state(ga.index(x as usize, y as usize)) {
+                CellState::Unknown => {}
+                sa if sa == sb => result.agree += 1,
+                _ => result.disagree += 1,
+            }
         }
     }
     result
@@ -95,5 +106,43 @@ mod tests {
         );
         assert_eq!(shifted.acceptance(), 1.0);
         assert_eq!(agreement(&a, &b, &pose(10.0, 0.0, 0.0)).overlap(), 0);
+    }
+
+    #[test]
+    fn stepped_agreement_equals_the_cell_by_cell_count() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut random = |w: usize, h: usize, res: f64, origin: Pose2| {
+            let g = GridGeometry::new(res, origin, w, h).unwrap();
+            let cells: Vec<CellState> = (0..w * h)
+                .map(|_| [U, F, F, O][rng.random_range(0..4)])
+                .collect();
+            OccupancyGrid::from_states(g, &cells)
+        };
+        for k in 0..10 {
+            let a = random(40, 30, 0.1, pose(-1.0, -0.5, 0.2));
+            let b = random(25, 35, 0.07 + 0.01 * k as f64, pose(0.3, 0.1, -0.4));
+            let t = pose(0.2 * k as f64 - 1.0, 0.5, 0.3 * k as f64);
+            let (ga, gb) = (a.geometry(), b.geometry());
+            let (mut agree, mut disagree) = (0, 0);
+            for i in 0..gb.len() {
+                let sb = b.state(i);
+                if sb == U {
+                    continue;
+                }
+                let (c, r) = gb.col_row(i);
+                if let Some((ca, ra)) = ga.cell_of(&(t * gb.cell_center(c, r))) {
+                    match a.state(ga.index(ca, ra)) {
+                        U => {}
+                        sa if sa == sb => agree += 1,
+                        _ => disagree += 1,
+                    }
+                }
+            }
+            let fast = agreement(&a, &b, &t);
+            // Centres within rounding of a cell border may fall either way.
+            let off = fast.agree.abs_diff(agree) + fast.disagree.abs_diff(disagree);
+            assert!(off <= 2, "case {k}: {fast:?} vs {agree}/{disagree}");
+        }
     }
 }

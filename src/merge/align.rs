@@ -31,7 +31,7 @@ use serde::Serialize;
 pub struct AlignOptions {
     /// Cell size of the global search (m); default max(0.1, 2.5 × the coarser input's).
     pub coarse_resolution: Option<f64>,
-    /// Rotation peaks taken from the Hough spectra (each also tried turned by π). Default 6.
+    /// Rotation peaks taken from the Hough spectra (each also tried turned by π). Default 4.
     pub rotation_peaks: usize,
     /// Local maxima kept per rotation. Default 4.
     pub hypotheses_per_rotation: usize,
@@ -56,7 +56,7 @@ impl Default for AlignOptions {
     fn default() -> Self {
         Self {
             coarse_resolution: None,
-            rotation_peaks: 6,
+            rotation_peaks: 4,
             hypotheses_per_rotation: 4,
             refined: 10,
             min_acceptance: 0.95,
