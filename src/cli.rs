@@ -113,6 +113,10 @@ pub enum Command {
         /// Refuse inputs larger than this many cells.
         #[arg(long, default_value_t = mrmap::merge::command::DEFAULT_MAX_CELLS)]
         max_cells: usize,
+        /// A guess I,J,x,y,theta: the pose of map J's frame in map I's (m, m, rad), e.g. from a
+        /// rendezvous; it seeds the search and is verified like any candidate. Repeatable.
+        #[arg(long, allow_hyphen_values = true)]
+        hint: Vec<String>,
     },
 }
 

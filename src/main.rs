@@ -108,6 +108,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             resolution,
             rule,
             max_cells,
+            hint,
         }) => {
             use mrmap::merge::FusionRule;
             use mrmap::merge::command::{MergeOptions, merge_files};
@@ -121,6 +122,10 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 },
                 max_cells,
                 align: mrmap::merge::AlignOptions::default(),
+                hints: hint
+                    .iter()
+                    .map(|h| mrmap::merge::command::parse_hint(h))
+                    .collect::<Result<_, _>>()?,
             };
             let report = merge_files(&maps, &opts)?;
             print_merge(&report);

@@ -437,7 +437,13 @@ fn merge_robot_maps(
     use crate::merge::{AlignOptions, FusionRule};
     use crate::pictures::{Picture, ROBOT_COLOURS, save_png};
     use crate::score::transform_error;
-    let outcome = merge_maps(maps, &AlignOptions::default(), resolution, FusionRule::Max)?;
+    let outcome = merge_maps(
+        maps,
+        &AlignOptions::default(),
+        resolution,
+        FusionRule::Max,
+        &[],
+    )?;
     MapServerMap::from_occupancy(&outcome.fused).save(&staged.path("global.yaml")?, None)?;
     let merges = outcome
         .alignments

@@ -342,3 +342,62 @@ fn the_harness_refuses_every_pair_of_different_places_and_merges_most_overlappin
         wide.len()
     );
 }
+
+#[test]
+fn hints_seed_the_search_but_are_verified_like_any_candidate() {
+    let Some(cave) = cave() else {
+        return;
+    };
+    let env = TestEnv::new();
+    let room = classroom();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+    let fa = pose(1.0, 1.0, 0.0);
+    let fb = pose(8.0, 6.0, 0.4) * pose(-4.5, -4.5, 0.0);
+    let a = cut_view(&cave, &fa, (9.0, 9.0), 0.05, &mut rng);
+    let b = cut_view(&cave, &fb, (9.0, 9.0), 0.05, &mut rng);
+    let c = cut_view(&room, &pose(3.0, 1.0, 0.0), (8.0, 7.0), 0.05, &mut rng);
+    let names = [
+        save(&env, "a.yaml", &a),
+        save(&env, "b.yaml", &b),
+        save(&env, "c.yaml", &c),
+    ];
+    let (tx, ty, tt) = xy_theta(&(fa.inverse() * fb));
+    let good = format!("0,1,{:.2},{:.2},{:.3}", tx + 0.3, ty - 0.2, tt + 0.05);
+    // A hint that the room view sits right on the cave view: verified, and refused.
+    let r = env.run(&[
+        "merge",
+        &names[0],
+        &names[1],
+        &names[2],
+        "--out",
+        "m.yaml",
+        "--json",
+        "r.json",
+        "--hint",
+        &good,
+        "--hint",
+        "0,2,0.5,0.5,0",
+    ]);
+    assert_eq!(r.code, 3, "{}{}", r.stdout, r.stderr);
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(env.path().join("r.json")).unwrap()).unwrap();
+    let t = &report["transforms"];
+    assert_eq!(t[2]["merged"], false);
+    assert_eq!(t[1]["merged"], true);
+    let (x, y) = (t[1]["x"].as_f64().unwrap(), t[1]["y"].as_f64().unwrap());
+    assert!((x - tx).hypot(y - ty) < 0.15, "({x}, {y}) vs ({tx}, {ty})");
+    for bad in [
+        "0,1,1,2",
+        "0,0,0,0,0",
+        "0,7,0,0,0",
+        "a,1,0,0,0",
+        "0,1,0,0,nan",
+    ] {
+        let r = env.run(&[
+            "merge", &names[0], &names[1], "--out", "x.yaml", "--hint", bad,
+        ]);
+        assert_eq!(r.code, 2, "{bad}: {}", r.stderr);
+        assert!(r.stderr.contains("--hint"), "{bad}: {}", r.stderr);
+        assert!(!env.path().join("x.yaml").exists());
+    }
+}

@@ -9,7 +9,7 @@ use crate::error::{Error, Result};
 use crate::grid::resample::PlacedGrid;
 use crate::grid::{CellState, MapServerMap, OccupancyGrid};
 use crate::io::atomic::write_file_atomically;
-use crate::pose::xy_theta;
+use crate::pose::{Pose2, pose, xy_theta};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -29,6 +29,8 @@ pub struct MergeOptions {
     pub max_cells: usize,
     /// The aligner's settings.
     pub align: AlignOptions,
+    /// Guesses (i, j, pose of j's frame in i's frame), verified like any candidate.
+    pub hints: Vec<(usize, usize, Pose2)>,
 }
 
 /// Default size limit of an input (cells): a 100 × 100 m map at 0.02 m.
@@ -106,6 +108,32 @@ impl MergeReport {
     }
 }
 
+/// Parses a hint `I,J,x,y,theta` (the pose of map J's frame in map I's frame; m, m, rad).
+pub fn parse_hint(text: &str) -> Result<(usize, usize, Pose2)> {
+    let bad = |m: &str| Error::bad_input("--hint", format!("`{text}`: {m}"));
+    let f: Vec<&str> = text.split(',').map(str::trim).collect();
+    if f.len() != 5 {
+        return Err(bad(
+            "expected I,J,x,y,theta (two map indices, then m, m, rad)",
+        ));
+    }
+    let index = |s: &str| {
+        s.parse::<usize>()
+            .map_err(|_| bad("map indices are whole numbers"))
+    };
+    let num = |s: &str| {
+        s.parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| bad("x, y and theta are finite numbers"))
+    };
+    Ok((
+        index(f[0])?,
+        index(f[1])?,
+        pose(num(f[2])?, num(f[3])?, num(f[4])?),
+    ))
+}
+
 /// Loads and checks one input.
 pub fn load_input(path: &Path, max_cells: usize) -> Result<OccupancyGrid> {
     let map = MapServerMap::load(path)?;
@@ -172,17 +200,29 @@ pub fn finest_resolution(maps: &[OccupancyGrid]) -> f64 {
 }
 
 /// Aligns every pair of `maps`, joins them to map 0 and fuses those that joined at `resolution`.
+/// `hints` are guesses of the pose of map j's frame in map i's frame, as (i, j, pose); each seeds
+/// its pair's search and is verified like any other candidate.
 pub fn merge_maps(
     maps: &[OccupancyGrid],
     options: &AlignOptions,
     resolution: f64,
     rule: FusionRule,
+    hints: &[(usize, usize, Pose2)],
 ) -> Result<MergeOutcome> {
     let mut alignments = Vec::new();
     for a in 0..maps.len() {
         for b in a + 1..maps.len() {
             let started = Instant::now();
-            let al = align(&maps[a], &maps[b], options, None);
+            let hint = hints.iter().find_map(|&(i, j, t)| {
+                if (i, j) == (a, b) {
+                    Some(t)
+                } else if (i, j) == (b, a) {
+                    Some(t.inverse())
+                } else {
+                    None
+                }
+            });
+            let al = align(&maps[a], &maps[b], options, hint);
             alignments.push(((a, b), al, started.elapsed().as_secs_f64() * 1e3));
         }
     }
@@ -235,7 +275,18 @@ pub fn merge_files(files: &[PathBuf], opts: &MergeOptions) -> Result<MergeReport
         .map(|f| load_input(f, opts.max_cells))
         .collect::<Result<_>>()?;
     let resolution = opts.resolution.unwrap_or_else(|| finest_resolution(&maps));
-    let outcome = merge_maps(&maps, &opts.align, resolution, opts.rule)?;
+    for &(i, j, _) in &opts.hints {
+        if i == j || i >= maps.len() || j >= maps.len() {
+            return Err(Error::bad_input(
+                "--hint",
+                format!(
+                    "maps {i} and {j}: a hint relates two different inputs (0 to {})",
+                    maps.len() - 1
+                ),
+            ));
+        }
+    }
+    let outcome = merge_maps(&maps, &opts.align, resolution, opts.rule, &opts.hints)?;
     let MergeOutcome {
         alignments,
         joined,
