@@ -347,22 +347,46 @@ fn print_slam(r: &ReplayReport, out: &Path) {
 
 fn print_run(report: &Report, out: &Path) {
     println!(
-        "scenario {}: {:.1} s simulated in {:.2} s ({:.0}× real time), seed {}",
+        "scenario {}: {:.1} s simulated in {:.2} s ({:.0}× real time, SLAM included), seed {}",
         report.scenario,
         report.sim_seconds,
         report.wall_seconds,
         report.realtime_factor,
         report.seed
     );
-    println!("{:<12} {:>10} {:>10}", "robot", "distance", "collisions");
+    println!(
+        "{:<12} {:>10} {:>10} {:>10} {:>10} {:>12}",
+        "robot", "distance", "collisions", "SLAM ATE", "odom ATE", "map F1 (1c)"
+    );
+    let metres = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3} m"));
     for r in &report.robots {
         println!(
-            "{:<12} {:>8.2} m {:>10}",
-            r.name, r.distance_m, r.collisions
+            "{:<12} {:>8.2} m {:>10} {:>10} {:>10} {:>12.3}",
+            r.name,
+            r.distance_m,
+            r.collisions,
+            metres(r.slam.ate.map(|a| a.rmse_m)),
+            metres(r.slam.odometry_ate.map(|a| a.rmse_m)),
+            r.map.occupied_tol1.f1
         );
     }
+    for m in &report.merges {
+        match (m.rotation_error_deg, m.translation_error_m) {
+            (Some(r), Some(t)) => println!(
+                "merge {} + {}: aligned, off the truth by {r:.2}° and {t:.3} m",
+                m.a, m.b
+            ),
+            _ => println!("merge {} + {}: not merged ({})", m.a, m.b, m.reason),
+        }
+    }
     println!(
-        "results in {}/ (report.json, truth.yaml, trajectories.csv, scans.log)",
+        "global map of {} robot(s): occupied F1 (1 cell) {:.3}, coverage {:.3}",
+        report.global.merged.len(),
+        report.global.map.occupied_tol1.f1,
+        report.global.map.coverage
+    );
+    println!(
+        "results in {}/ (report.json, global.yaml, robots/<name>/, pictures/, truth.yaml, trajectories.csv, scans.log)",
         out.display()
     );
 }
