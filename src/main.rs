@@ -71,10 +71,10 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             robot,
             max_range,
         }) => {
-            if !(resolution.is_finite() && resolution > 0.0) {
+            if !(resolution.is_finite() && resolution >= 0.001) {
                 return Err(mrmap::Error::bad_input(
                     "--resolution",
-                    format!("must be a positive number of metres, found {resolution}"),
+                    format!("must be at least 0.001 m, found {resolution}"),
                 )
                 .into());
             }

@@ -301,6 +301,18 @@ fn bad_inputs_name_the_file_exit_2_and_write_nothing() {
     assert!(r.stderr.contains("over the limit"), "{}", r.stderr);
     let r = env.run(&["merge", &good, "--out", "o/m.yaml"]);
     assert_eq!(r.code, 2, "one map is not a merge: {}", r.stderr);
+    let r = env.run(&[
+        "merge",
+        &good,
+        &good,
+        "--out",
+        "o/m.yaml",
+        "--resolution",
+        "0.00001",
+    ]);
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    assert!(r.stderr.contains("coarser"), "{}", r.stderr);
+    assert!(!env.path().join("o").exists());
 }
 
 #[test]

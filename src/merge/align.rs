@@ -245,18 +245,12 @@ pub fn align(
     // The last refinement runs on the finer input's cells (the same kernel width in metres), with
     // every wall cell of B: the coarser map's cells quantise, but their mean does not.
     let finest = a.geometry().resolution().min(b.geometry().resolution());
-    let (a_native, field_native, pb_native) = if finest < fine {
-        let grid = axis_aligned(a, finest);
-        let field = LikelihoodField::of_map(&grid, 1.5 * fine / finest, 0);
-        (
-            Some(grid),
-            Some(field),
-            wall_points(b, b.geometry().resolution()),
-        )
+    let (field_native, pb_native) = if finest < fine {
+        let field = LikelihoodField::of_map(&axis_aligned(a, finest), 1.5 * fine / finest, 0);
+        (Some(field), wall_points(b, b.geometry().resolution()))
     } else {
-        (None, None, Vec::new())
+        (None, Vec::new())
     };
-    drop(a_native);
 
     // Rotations: the spectra's peaks and their half-turn twins, and the hint's.
     let centred = |p: &[Point2<f64>], c: Point2<f64>| -> Vec<Point2<f64>> {

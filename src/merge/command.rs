@@ -33,6 +33,9 @@ pub struct MergeOptions {
     pub hints: Vec<(usize, usize, Pose2)>,
 }
 
+/// Largest merged map (cells): 400 MB of log-odds.
+pub const MAX_OUTPUT_CELLS: usize = 100_000_000;
+
 /// Default size limit of an input (cells): a 100 × 100 m map at 0.02 m.
 pub const DEFAULT_MAX_CELLS: usize = 25_000_000;
 
@@ -242,6 +245,18 @@ pub fn merge_maps(
         .zip(&joined.poses)
         .filter_map(|(m, p)| p.map(|pose| PlacedGrid { grid: m, pose }))
         .collect();
+    if let Some(g) = super::fuse::covering_geometry(&placed, resolution)
+        && g.len() > MAX_OUTPUT_CELLS
+    {
+        return Err(Error::bad_input(
+            "resolution",
+            format!(
+                "the merged map at {resolution} m would be {} × {} cells (over {MAX_OUTPUT_CELLS}): choose a coarser one",
+                g.width(),
+                g.height()
+            ),
+        ));
+    }
     let fused = fuse(&placed, resolution, rule).ok_or_else(|| {
         Error::bad_input("--resolution", "the merged map would be empty or too large")
     })?;

@@ -397,8 +397,16 @@ impl Scenario {
             seed: file.seed,
             robots,
             builtin: false,
-            global_resolution: c
-                .positive("global_resolution", file.global_resolution.unwrap_or(0.01))?,
+            global_resolution: {
+                let r = c.positive("global_resolution", file.global_resolution.unwrap_or(0.01))?;
+                if r < 0.001 {
+                    return Err(c.fail(
+                        "global_resolution",
+                        format!("{r} m is finer than a millimetre"),
+                    ));
+                }
+                r
+            },
         })
     }
 
@@ -453,6 +461,12 @@ impl Scenario {
         }
         let m = r.slam;
         c.positive(&f("slam.resolution"), m.resolution)?;
+        if m.resolution < 0.001 {
+            return Err(c.fail(
+                &f("slam.resolution"),
+                format!("{} m is finer than a millimetre", m.resolution),
+            ));
+        }
         if let Some([w, h]) = m.size_cells
             && (w == 0 || h == 0 || w.saturating_mul(h) > 100_000_000)
         {
@@ -595,7 +609,14 @@ script = [ { v = 0.5, duration = 2.0 }, { goto = [2.0, 2.0] } ]
             ("dt = -0.1\n", "dt"),
             ("duration = inf\n", "duration"),
             ("bogus = 1\n", "bogus"),
+            ("global_resolution = 0.0001\n", "global_resolution"),
+            ("global_resolution = nan\n", "global_resolution"),
         ];
+        let fine = MINIMAL.replace("start = ", "slam = { resolution = 1e-6 }\nstart = ");
+        let err = Scenario::parse(Path::new("s.toml"), &fine)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("robots[0].slam.resolution"), "{err}");
         for (prefix, field) in cases {
             let text = format!("{prefix}{MINIMAL}");
             let err = Scenario::parse(Path::new("s.toml"), &text)
