@@ -267,6 +267,13 @@ pub fn align(
     }
     let bin = std::f64::consts::PI / SPECTRUM_BINS as f64;
 
+    // Every search turns B about its own centre: about B's frame origin (a map corner, often metres
+    // away) a small rotation drags a large translation with it, which costs the global search
+    // finer rotation steps and would cut the local window and the Gauss–Newton step short.
+    let to_centre = pose(b_centre.x, b_centre.y, 0.0);
+    let from_centre = to_centre.inverse();
+    let centred_points =
+        |p: &[Point2<f64>]| -> Vec<Point2<f64>> { p.iter().map(|q| from_centre * q).collect() };
     let global = CorrelativeMatcher::new(CorrelativeOptions {
         linear_window: reach,
         angular_window: bin / 2.0,
@@ -274,20 +281,15 @@ pub fn align(
     });
     // The global search's cost grows with the points; an even subset keeps its shape.
     let stride = pb_coarse.len().div_ceil(GLOBAL_SEARCH_POINTS);
-    let pb_search: Vec<Point2<f64>> = pb_coarse.iter().step_by(stride).copied().collect();
+    let search_c = centred_points(&pb_coarse.iter().step_by(stride).copied().collect::<Vec<_>>());
+    // Candidates are poses of B's centre frame in A's frame.
     let mut coarse_hits = Vec::new();
     for &phi in &rotations {
-        let (s, c) = phi.sin_cos();
-        let rotated = Point2::new(
-            c * b_centre.x - s * b_centre.y,
-            s * b_centre.x + c * b_centre.y,
-        );
-        let prior = pose(a_centre.x - rotated.x, a_centre.y - rotated.y, phi);
         let separation = (1.0 / coarse).ceil() as i32;
         coarse_hits.extend(global.best_matches(
             &field_coarse,
-            &pb_search,
-            &prior,
+            &search_c,
+            &pose(a_centre.x, a_centre.y, phi),
             &NO_PRIOR,
             options.hypotheses_per_rotation,
             separation,
@@ -299,7 +301,12 @@ pub fn align(
             angular_window: 5f64.to_radians(),
             min_score: 0.0,
         });
-        coarse_hits.extend(near.best_match(&field_coarse, &pb_coarse, &h, &NO_PRIOR));
+        coarse_hits.extend(near.best_match(
+            &field_coarse,
+            &centred_points(&pb_coarse),
+            &(h * to_centre),
+            &NO_PRIOR,
+        ));
     }
     coarse_hits.sort_by(|x, y| y.score.total_cmp(&x.score));
     coarse_hits.truncate(options.refined);
@@ -315,20 +322,13 @@ pub fn align(
         tolerance: 1e-6,
     });
     let mut hypotheses: Vec<Hypothesis> = Vec::new();
-    // Refinement turns B about its own centre: about B's frame origin (a map corner, often metres
-    // away) a small rotation drags a large translation with it, which the local search window and
-    // the Gauss–Newton step limit would cut short.
-    let to_centre = pose(b_centre.x, b_centre.y, 0.0);
-    let from_centre = to_centre.inverse();
-    let centred_points =
-        |p: &[Point2<f64>]| -> Vec<Point2<f64>> { p.iter().map(|q| from_centre * q).collect() };
     let (fine_c, fine_search_c, native_c) = (
         centred_points(&pb_fine),
         centred_points(&pb_fine_search),
         centred_points(&pb_native),
     );
     for hit in &coarse_hits {
-        let start = hit.pose * to_centre;
+        let start = hit.pose;
         let lattice = local
             .best_match(&field_fine, &fine_search_c, &start, &NO_PRIOR)
             .map_or(start, |m| m.pose);
