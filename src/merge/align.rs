@@ -281,7 +281,13 @@ pub fn align(
     });
     // The global search's cost grows with the points; an even subset keeps its shape.
     let stride = pb_coarse.len().div_ceil(GLOBAL_SEARCH_POINTS);
-    let search_c = centred_points(&pb_coarse.iter().step_by(stride).copied().collect::<Vec<_>>());
+    let search_c = centred_points(
+        &pb_coarse
+            .iter()
+            .step_by(stride)
+            .copied()
+            .collect::<Vec<_>>(),
+    );
     // Candidates are poses of B's centre frame in A's frame.
     let mut coarse_hits = Vec::new();
     for &phi in &rotations {
@@ -313,7 +319,7 @@ pub fn align(
 
     let local = CorrelativeMatcher::new(CorrelativeOptions {
         linear_window: 2.0 * coarse,
-        angular_window: 3.0 * bin,
+        angular_window: 2.0 * bin,
         min_score: 0.0,
     });
     let refiner = GaussNewtonRefiner::new(GaussNewtonOptions {
