@@ -200,12 +200,6 @@ impl Picture {
         }
     }
 
-    /// Sets the legend (colour swatches and labels) drawn under the map.
-    pub fn legend(&mut self, entries: &[([u8; 3], &str)]) -> &mut Self {
-        self.legend = entries.iter().map(|(c, s)| (*c, s.to_string())).collect();
-        self
-    }
-
     /// The finished image: the map, then a strip with the scale bar and the legend.
     pub fn finish(mut self, title: &str) -> RgbImage {
         let h = self.img.height() - MARGIN_BOTTOM;
