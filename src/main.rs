@@ -292,11 +292,10 @@ fn evaluate_merge(
         .count();
     println!("{} cases, {wrong} wrong merges", results.len());
     if let Some(path) = json {
-        let text = serde_json::to_string_pretty(&serde_json::json!({
-            "summary": summary,
-            "cases": results,
-        }))?;
-        mrmap::io::atomic::write_file_atomically(&path, (text + "\n").as_bytes())?;
+        mrmap::io::atomic::write_json(
+            &path,
+            &serde_json::json!({ "summary": summary, "cases": results }),
+        )?;
     }
     Ok(())
 }

@@ -3,7 +3,7 @@
 
 use crate::error::{Error, Result};
 use crate::grid::{MapServerMap, OccupancyGrid};
-use crate::io::atomic::StagedDir;
+use crate::io::atomic::{StagedDir, write_json};
 use crate::io::scan_log::{self, LogLidar};
 use crate::io::trajectory_csv;
 use crate::pose::{Pose2, xy_theta};
@@ -373,9 +373,7 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         global,
         merges,
     };
-    let json = serde_json::to_string_pretty(&report).expect("report serialises");
-    let report_path = staged.path("report.json")?;
-    std::fs::write(&report_path, json + "\n").map_err(|e| Error::output(&report_path, e))?;
+    write_json(&staged.path("report.json")?, &report)?;
     staged.commit()?;
     Ok(report)
 }

@@ -28,6 +28,12 @@ pub fn write_file_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
         })
 }
 
+/// Writes `value` to `path` as pretty JSON with a final newline, atomically.
+pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
+    let text = serde_json::to_string_pretty(value).expect("mrmap's reports serialise");
+    write_file_atomically(path, (text + "\n").as_bytes())
+}
+
 /// A directory being filled; it becomes `target` on `commit`, and vanishes if dropped before.
 #[derive(Debug)]
 pub struct StagedDir {

@@ -8,7 +8,7 @@ use super::multi::{Joined, LoopCheck, edges, join};
 use crate::error::{Error, Result};
 use crate::grid::resample::PlacedGrid;
 use crate::grid::{CellState, MapServerMap, OccupancyGrid};
-use crate::io::atomic::write_file_atomically;
+use crate::io::atomic::write_json;
 use crate::pose::{Pose2, pose, xy_theta};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -388,8 +388,7 @@ pub fn merge_files(files: &[PathBuf], opts: &MergeOptions) -> Result<MergeReport
     }
     MapServerMap::from_occupancy(&fused).save(&opts.out, None)?;
     if let Some(json) = &opts.json {
-        let text = serde_json::to_string_pretty(&report).expect("report serialises");
-        write_file_atomically(json, (text + "\n").as_bytes())?;
+        write_json(json, &report)?;
     }
     Ok(report)
 }

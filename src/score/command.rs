@@ -3,7 +3,7 @@
 use super::metrics::{MapScore, score_map};
 use crate::error::{Error, Result};
 use crate::grid::MapServerMap;
-use crate::io::atomic::write_file_atomically;
+use crate::io::atomic::write_json;
 use crate::merge::{AlignOptions, AlignStatus, align};
 use crate::pictures::{Picture, save_png};
 use crate::pose::{Pose2, pose, xy_theta};
@@ -105,8 +105,7 @@ pub fn score_files(
         save_png(&p.finish(&format!("{title} over the truth")), path)?;
     }
     if let Some(path) = json {
-        let text = serde_json::to_string_pretty(&report).expect("report serialises");
-        write_file_atomically(path, (text + "\n").as_bytes())?;
+        write_json(path, &report)?;
     }
     Ok(report)
 }

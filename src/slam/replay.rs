@@ -9,7 +9,7 @@
 use super::{BeamLayout, GridSlam, SlamOptions};
 use crate::error::{Error, Result};
 use crate::grid::MapServerMap;
-use crate::io::atomic::StagedDir;
+use crate::io::atomic::{StagedDir, write_json};
 use crate::io::{carmen, scan_log, trajectory_csv};
 use crate::pose::Pose2;
 use crate::scenario::OdometryNoise;
@@ -253,9 +253,7 @@ pub fn replay(log: &Path, opts: &ReplayOptions) -> Result<ReplayReport> {
         odometry_ate: absolute_error(&odometry, &reference),
         odometry_rpe_1m: relative_error(&odometry, &reference, 1.0),
     };
-    let json = serde_json::to_string_pretty(&report).expect("report serialises");
-    let path = staged.path("slam.json")?;
-    std::fs::write(&path, json + "\n").map_err(|e| Error::output(&path, e))?;
+    write_json(&staged.path("slam.json")?, &report)?;
     staged.commit()?;
     Ok(report)
 }
