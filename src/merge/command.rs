@@ -230,13 +230,9 @@ pub fn merge_maps(
         }
     }
     let finest = finest_resolution(maps);
-    let pair_edges: Vec<_> = alignments
-        .iter()
-        .map(|(k, al, _)| (*k, al.clone()))
-        .collect();
     let joined = join(
         maps.len(),
-        &edges(&pair_edges),
+        &edges(alignments.iter().map(|(k, al, _)| (k, al))),
         2.0 * finest.max(0.05),
         2f64.to_radians(),
     );

@@ -46,10 +46,12 @@ pub struct Joined {
     pub loops: Vec<LoopCheck>,
 }
 
-/// The edges of the aligned pairs of `alignments` (indexed by (a, b), a < b).
-pub fn edges(alignments: &[((usize, usize), Alignment)]) -> Vec<PairEdge> {
+/// The edges of the aligned pairs among `alignments` (each indexed by (a, b), a < b).
+pub fn edges<'a>(
+    alignments: impl IntoIterator<Item = (&'a (usize, usize), &'a Alignment)>,
+) -> Vec<PairEdge> {
     alignments
-        .iter()
+        .into_iter()
         .filter_map(|((a, b), al)| {
             al.transform().map(|t| PairEdge {
                 a: *a,
