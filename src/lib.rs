@@ -6,11 +6,13 @@
 #![warn(missing_docs)]
 
 pub mod error;
+pub mod exchange;
 pub mod grid;
 pub mod io;
 pub mod merge;
 pub mod pictures;
 pub mod pose;
+pub mod robot;
 pub mod run;
 pub mod scenario;
 pub mod score;

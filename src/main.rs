@@ -346,7 +346,7 @@ fn print_slam(r: &ReplayReport, out: &Path) {
 
 fn print_run(report: &Report, out: &Path) {
     println!(
-        "scenario {}: {:.1} s simulated in {:.2} s ({:.0}× real time, SLAM included), seed {}",
+        "scenario {}: {:.1} s simulated in {:.2} s ({:.0}× real time: simulation, SLAM, exchange and merging), seed {}",
         report.scenario,
         report.sim_seconds,
         report.wall_seconds,
@@ -354,38 +354,75 @@ fn print_run(report: &Report, out: &Path) {
         report.seed
     );
     println!(
-        "{:<12} {:>10} {:>10} {:>10} {:>10} {:>12}",
-        "robot", "distance", "collisions", "SLAM ATE", "odom ATE", "map F1 (1c)"
+        "{:<12} {:>10} {:>10} {:>10} {:>10} {:>12} {:>14}",
+        "robot", "distance", "collisions", "SLAM ATE", "odom ATE", "map F1 (1c)", "merged F1 (1c)"
     );
     let metres = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3} m"));
     for r in &report.robots {
         println!(
-            "{:<12} {:>8.2} m {:>10} {:>10} {:>10} {:>12.3}",
+            "{:<12} {:>8.2} m {:>10} {:>10} {:>10} {:>12.3} {:>14}",
             r.name,
             r.distance_m,
             r.collisions,
             metres(r.slam.ate.map(|a| a.rmse_m)),
             metres(r.slam.odometry_ate.map(|a| a.rmse_m)),
-            r.map.occupied_tol1.f1
+            r.map.occupied_tol1.f1,
+            r.merged_map.as_ref().map_or("-".to_string(), |m| format!(
+                "{:.3} ({})",
+                m.score.occupied_tol1.f1,
+                m.maps.len()
+            ))
         );
     }
+    let e = &report.exchange;
+    if e.policy != "none" {
+        println!(
+            "exchange {}: {} maps sent ({:.0} kB), {} received, {} failed; {} alignments",
+            e.policy,
+            e.sends,
+            e.bytes_sent as f64 / 1000.0,
+            e.receives,
+            e.failures,
+            e.alignments
+        );
+        if let Some(first) = e
+            .timeline
+            .iter()
+            .find(|t| t.maps.len() == report.robots.len())
+        {
+            println!(
+                "first map holding every robot's: {} at {:.1} s",
+                first.by, first.time
+            );
+        }
+    }
+    let by = &report.global.made_by;
     for m in &report.merges {
+        let state = match m.state {
+            Some(mrmap::merge::temporal::PairState::Pending) => " (pending: not confirmed)",
+            _ => "",
+        };
         match (m.rotation_error_deg, m.translation_error_m) {
             (Some(r), Some(t)) => println!(
-                "merge {} + {}: aligned, off the truth by {r:.2}° and {t:.3} m",
+                "merge {} + {} at {by}: used, off the truth by {r:.2}° and {t:.3} m",
                 m.a, m.b
             ),
-            _ => println!("merge {} + {}: not merged ({})", m.a, m.b, m.reason),
+            _ => println!(
+                "merge {} + {} at {by}: not merged{state} (latest: {:?}, {})",
+                m.a, m.b, m.status, m.reason
+            ),
         }
     }
     println!(
-        "global map of {} robot(s): occupied F1 (1 cell) {:.3}, coverage {:.3}",
+        "global map by {by} ({} m, frame of {}) holds {} robot(s): occupied F1 (1 cell) {:.3}, coverage {:.3}",
+        report.global.resolution,
+        report.global.frame,
         report.global.merged.len(),
         report.global.map.occupied_tol1.f1,
         report.global.map.coverage
     );
     println!(
-        "results in {}/ (report.json, global.yaml, robots/<name>/, pictures/, truth.yaml, trajectories.csv, scans.log)",
+        "results in {}/ (report.json, events.jsonl, global.yaml, robots/<name>/, pictures/, truth.yaml, trajectories.csv, scans.log)",
         out.display()
     );
 }

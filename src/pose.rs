@@ -16,6 +16,24 @@ pub fn xy_theta(p: &Pose2) -> (f64, f64, f64) {
     (p.translation.x, p.translation.y, p.rotation.angle())
 }
 
+/// A pose in a JSON output: metres and radians.
+#[derive(Debug, Clone, Copy, serde::Serialize, PartialEq)]
+pub struct JsonPose {
+    /// x (m).
+    pub x: f64,
+    /// y (m).
+    pub y: f64,
+    /// θ (rad).
+    pub theta: f64,
+}
+
+impl From<&Pose2> for JsonPose {
+    fn from(p: &Pose2) -> Self {
+        let (x, y, theta) = xy_theta(p);
+        Self { x, y, theta }
+    }
+}
+
 /// Wraps an angle into (−π, π].
 pub fn normalize_angle(a: f64) -> f64 {
     let two_pi = std::f64::consts::TAU;

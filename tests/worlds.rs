@@ -11,6 +11,7 @@ fn shipped_images_match_their_designs() {
     for (name, world) in [
         ("arena1.png", designs::arena1()),
         ("classroom.png", designs::classroom()),
+        ("two-rooms.png", designs::two_rooms()),
     ] {
         let path = Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("worlds")

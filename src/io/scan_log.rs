@@ -5,10 +5,12 @@
 //! # mrmap scan log 1
 //! LIDAR <robot> <beams> <first_bearing_rad> <increment_rad> <max_range_m>
 //! SCAN <robot> <time_s> <odom_x> <odom_y> <odom_theta> <range_0> … <range_{beams-1}>
+//! DETECT <robot> <time_s> <teammate> <range_m> <bearing_rad> <heading_rad> <radius_m>
 //! ```
 //! `LIDAR` lines come first, one per robot. Bearings are relative to the robot's heading,
 //! counter-clockwise; ranges are metres with millimetre precision, `-` for no return. Odometry is
-//! in the robot's own odometry frame (metres, radians).
+//! in the robot's own odometry frame (metres, radians). `DETECT` lines follow their robot's `SCAN`,
+//! one per teammate its fiducial detector saw at that time (relative to the robot's heading).
 
 use crate::error::{Error, Result};
 use crate::pose::{Pose2, pose, xy_theta};
@@ -47,6 +49,25 @@ pub struct LogScan {
     pub ranges: Vec<f32>,
 }
 
+/// A teammate sighting as read back from a log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogDetection {
+    /// Index into the log's lidars of the robot that saw.
+    pub robot: usize,
+    /// Time (s).
+    pub time: f64,
+    /// Index into the log's lidars of the robot seen.
+    pub teammate: usize,
+    /// Range (m), bearing and relative heading (rad), radius (m).
+    pub range: f64,
+    /// See `range`.
+    pub bearing: f64,
+    /// See `range`.
+    pub heading: f64,
+    /// See `range`.
+    pub radius: f64,
+}
+
 /// A whole log.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct ScanLog {
@@ -54,6 +75,8 @@ pub struct ScanLog {
     pub lidars: Vec<LogLidar>,
     /// The scans in time order.
     pub scans: Vec<LogScan>,
+    /// The teammate sightings in time order.
+    pub detections: Vec<LogDetection>,
 }
 
 /// Writes the header and the `LIDAR` lines.
@@ -69,12 +92,13 @@ pub fn write_header(out: &mut impl Write, lidars: &[LogLidar]) -> std::io::Resul
     Ok(())
 }
 
-/// Writes one `SCAN` line.
+/// Writes one `SCAN` line and its `DETECT` lines; `names` are the robots' names by index.
 pub fn write_scan(
     out: &mut impl Write,
-    robot_name: &str,
+    names: &[String],
     reading: &ScanReading,
 ) -> std::io::Result<()> {
+    let robot_name = &names[reading.robot];
     let (x, y, t) = xy_theta(&reading.odometry);
     write!(
         out,
@@ -92,7 +116,15 @@ pub fn write_scan(
         }
     }
     line.push(b'\n');
-    out.write_all(&line)
+    out.write_all(&line)?;
+    for d in &reading.detections {
+        writeln!(
+            out,
+            "DETECT {robot_name} {:.4} {} {:.4} {:.6} {:.6} {:.4}",
+            reading.time, names[d.teammate], d.range, d.bearing, d.heading, d.radius
+        )?;
+    }
+    Ok(())
 }
 
 /// Appends `mm / 1000` with three decimals.
@@ -211,6 +243,32 @@ pub fn parse(path: &Path, input: impl BufRead) -> Result<ScanLog> {
                     ranges,
                 });
             }
+            Some(&"DETECT") => {
+                let robot_of = |i: usize| -> Result<usize> {
+                    let name = fields
+                        .get(i)
+                        .ok_or_else(|| bad("missing robot name".into()))?;
+                    log.lidars
+                        .iter()
+                        .position(|l| l.robot == *name)
+                        .ok_or_else(|| bad(format!("robot `{name}` has no LIDAR line")))
+                };
+                if fields.len() != 8 {
+                    return Err(bad(format!(
+                        "DETECT has 7 fields (robot, time, teammate, range, bearing, heading, radius), found {}",
+                        fields.len() - 1
+                    )));
+                }
+                log.detections.push(LogDetection {
+                    robot: robot_of(1)?,
+                    time: number(2, "time")?,
+                    teammate: robot_of(3)?,
+                    range: number(4, "range")?,
+                    bearing: number(5, "bearing")?,
+                    heading: number(6, "heading")?,
+                    radius: number(7, "radius")?,
+                });
+            }
             Some(other) => return Err(bad(format!("unknown record `{other}`"))),
         }
     }
@@ -225,25 +283,34 @@ mod tests {
     use super::*;
 
     fn sample() -> (Vec<LogLidar>, Vec<ScanReading>) {
-        let lidars = vec![LogLidar {
-            robot: "r0".into(),
+        let lidar = |name: &str| LogLidar {
+            robot: name.into(),
             beams: 3,
             first_bearing: -1.0,
             increment: 1.0,
             max_range: 8.0,
-        }];
+        };
+        let lidars = vec![lidar("r0"), lidar("r1")];
         let scans = vec![
             ScanReading {
                 robot: 0,
                 time: 0.0,
                 odometry: pose(0.0, 0.0, 0.0),
                 ranges: vec![1.25, f32::INFINITY, 7.5],
+                detections: Vec::new(),
             },
             ScanReading {
                 robot: 0,
                 time: 0.1,
                 odometry: pose(0.05, -0.01, 0.02),
                 ranges: vec![1.2, 3.0, f32::INFINITY],
+                detections: vec![crate::sim::Detection {
+                    teammate: 1,
+                    range: 2.5,
+                    bearing: -0.25,
+                    heading: 3.0,
+                    radius: 0.18,
+                }],
             },
         ];
         (lidars, scans)
@@ -255,13 +322,23 @@ mod tests {
         let mut buf = Vec::new();
         write_header(&mut buf, &lidars).unwrap();
         for s in &scans {
-            write_scan(&mut buf, "r0", s).unwrap();
+            write_scan(&mut buf, &names(), s).unwrap();
         }
         let log = parse(Path::new("x.log"), buf.as_slice()).unwrap();
         assert_eq!(log.lidars, lidars);
         assert_eq!(log.scans.len(), 2);
         assert_eq!(log.scans[0].ranges, scans[0].ranges);
         assert!((log.scans[1].odometry.translation.x - 0.05).abs() < 1e-9);
+        let d = &log.detections[0];
+        assert_eq!((log.detections.len(), d.robot, d.teammate), (1, 0, 1));
+        assert_eq!(
+            (d.time, d.range, d.bearing, d.heading, d.radius),
+            (0.1, 2.5, -0.25, 3.0, 0.18)
+        );
+    }
+
+    fn names() -> Vec<String> {
+        vec!["r0".into(), "r1".into()]
     }
 
     #[test]
@@ -281,23 +358,31 @@ mod tests {
         let (lidars, scans) = sample();
         let mut buf = Vec::new();
         write_header(&mut buf, &lidars).unwrap();
-        write_scan(&mut buf, "r0", &scans[1]).unwrap();
+        write_scan(&mut buf, &names(), &scans[1]).unwrap();
         let good = String::from_utf8(buf).unwrap();
         let cases = [
-            (format!("{good}SCAN r0 0.2 0 0 0 1 2\n"), "line 4: 2 ranges"),
+            (format!("{good}SCAN r0 0.2 0 0 0 1 2\n"), "line 6: 2 ranges"),
             (
                 format!("{good}SCAN r0 0.05 0 0 0 1 2 3\n"),
-                "line 4: time 0.05 goes back",
+                "line 6: time 0.05 goes back",
             ),
             (
                 format!("{good}SCAN r9 0.3 0 0 0 1 2 3\n"),
-                "line 4: robot `r9`",
+                "line 6: robot `r9`",
             ),
             (
                 format!("{good}SCAN r0 0.3 0 nan 0 1 2 3\n"),
-                "line 4: odometry y",
+                "line 6: odometry y",
             ),
-            (format!("{good}FOO\n"), "line 4: unknown record"),
+            (format!("{good}FOO\n"), "line 6: unknown record"),
+            (
+                format!("{good}DETECT r0 0.1 r7 1 0 0 0.2\n"),
+                "line 6: robot `r7`",
+            ),
+            (
+                format!("{good}DETECT r0 0.1 r1 1 0\n"),
+                "line 6: DETECT has 7",
+            ),
             ("hello\n".to_string(), "line 1: not an mrmap scan log"),
             (format!("{HEADER}\n"), "no SCAN line"),
         ];

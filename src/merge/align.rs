@@ -197,6 +197,9 @@ const MAX_DEPTH: usize = 8;
 /// How many metres of matched wall a metre of contradicting wall cancels in a hypothesis' score:
 /// an alias of a symmetric map matches most walls too, but not all.
 const CONTRADICTION_WEIGHT: f64 = 5.0;
+/// How far around a hint or a known transform the search looks (m, rad).
+const NEAR_WINDOW_M: f64 = 1.0;
+const NEAR_WINDOW_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
 /// What a wall point of B costs where A knows free space, against 1 for a point on A's wall.
 const FREE_PENALTY: f32 = 0.5;
 const NO_PRIOR: MotionPrior = MotionPrior {
@@ -211,6 +214,28 @@ pub fn align(
     b: &OccupancyGrid,
     options: &AlignOptions,
     hint: Option<Pose2>,
+) -> Alignment {
+    align_searching(a, b, options, hint, true)
+}
+
+/// Re-estimates a known transform `guess` (pose of B's frame in A's frame): the search looks
+/// only around it (±1 m, ±5°), then refines and verifies as [`align`] does. For a pair whose
+/// transform is already established and whose maps have grown since.
+pub fn align_near(
+    a: &OccupancyGrid,
+    b: &OccupancyGrid,
+    options: &AlignOptions,
+    guess: &Pose2,
+) -> Alignment {
+    align_searching(a, b, options, Some(*guess), false)
+}
+
+fn align_searching(
+    a: &OccupancyGrid,
+    b: &OccupancyGrid,
+    options: &AlignOptions,
+    hint: Option<Pose2>,
+    global_search: bool,
 ) -> Alignment {
     let fine = a.geometry().resolution().max(b.geometry().resolution());
     let coarse = options.coarse_resolution.unwrap_or((2.5 * fine).max(0.1));
@@ -234,7 +259,11 @@ pub fn align(
     let b_centre = Point2::from((b_lo.coords + b_hi.coords) / 2.0);
     // Any overlap at all keeps the centres within half the summed diagonals.
     let reach = ((a_hi - a_lo).norm() + (b_hi - b_lo).norm()) / 2.0 + coarse;
-    let window_cells = (reach / coarse).ceil() as usize;
+    let window_cells = if global_search {
+        (reach / coarse).ceil() as usize
+    } else {
+        (NEAR_WINDOW_M / coarse).ceil() as usize
+    };
     let depth = (usize::BITS - (2 * window_cells + 1).leading_zeros()) as usize;
     let mut field_coarse = LikelihoodField::of_map(&a_coarse, 1.0, depth.min(MAX_DEPTH));
     field_coarse.penalise_free(&a_coarse, FREE_PENALTY);
@@ -256,13 +285,25 @@ pub fn align(
     let centred = |p: &[Point2<f64>], c: Point2<f64>| -> Vec<Point2<f64>> {
         p.iter().map(|q| Point2::from(q - c)).collect()
     };
-    let sa = hough::spectrum(&centred(&pa, a_centre), SPECTRUM_BINS, coarse);
-    let sb = hough::spectrum(&centred(&pb_coarse, b_centre), SPECTRUM_BINS, coarse);
-    let mut rotations: Vec<f64> = hough::rotation_candidates(&sa, &sb, options.rotation_peaks)
-        .into_iter()
-        .flat_map(|(phi, _)| [phi, phi + std::f64::consts::PI])
-        .collect();
-    if let Some(h) = hint {
+    let (sa, sb) = if global_search {
+        (
+            hough::spectrum(&centred(&pa, a_centre), SPECTRUM_BINS, coarse),
+            hough::spectrum(&centred(&pb_coarse, b_centre), SPECTRUM_BINS, coarse),
+        )
+    } else {
+        (Vec::new(), Vec::new())
+    };
+    let mut rotations: Vec<f64> = if global_search {
+        hough::rotation_candidates(&sa, &sb, options.rotation_peaks)
+            .into_iter()
+            .flat_map(|(phi, _)| [phi, phi + std::f64::consts::PI])
+            .collect()
+    } else {
+        Vec::new()
+    };
+    if let Some(h) = hint
+        && global_search
+    {
         rotations.insert(0, xy_theta(&h).2);
     }
     let bin = std::f64::consts::PI / SPECTRUM_BINS as f64;
@@ -303,8 +344,8 @@ pub fn align(
     }
     if let Some(h) = hint {
         let near = CorrelativeMatcher::new(CorrelativeOptions {
-            linear_window: 1.0,
-            angular_window: 5f64.to_radians(),
+            linear_window: NEAR_WINDOW_M,
+            angular_window: NEAR_WINDOW_RAD,
             min_score: 0.0,
         });
         coarse_hits.extend(near.best_match(

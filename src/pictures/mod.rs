@@ -3,6 +3,7 @@
 //! Each carries a legend and a scale bar. Rows are drawn top down (north up), as map_server does.
 
 pub mod font;
+pub mod plot;
 
 use crate::error::Result;
 use crate::grid::distance::squared_distance_transform;
@@ -14,11 +15,11 @@ use font::{draw_text, text_height, text_width};
 use image::{Rgb, RgbImage};
 use std::path::Path;
 
-/// Colours of robots, in order (robot_0 green, robot_1 red, robot_2 blue, as the seed's figures).
+/// Colours of robots, in order (robot_0 red, robot_1 blue, robot_2 green, as in the seed's figures).
 pub const ROBOT_COLOURS: [[u8; 3]; 6] = [
-    [0, 160, 0],
     [220, 0, 0],
     [0, 70, 230],
+    [0, 160, 0],
     [230, 140, 0],
     [150, 0, 170],
     [0, 160, 170],
@@ -255,29 +256,8 @@ pub fn save_png(img: &RgbImage, path: &Path) -> Result<()> {
 /// The part of `map`'s grid that holds known cells, with a margin of `margin` cells (the whole grid
 /// if nothing is known): pictures of mostly unexplored preallocated maps stay small.
 pub fn known_part(map: &OccupancyGrid, margin: usize) -> GridGeometry {
-    let g = map.geometry();
-    let (mut c0, mut r0, mut c1, mut r1) = (usize::MAX, usize::MAX, 0, 0);
-    for i in 0..g.len() {
-        if map.state(i) != CellState::Unknown {
-            let (c, r) = g.col_row(i);
-            (c0, r0, c1, r1) = (c0.min(c), r0.min(r), c1.max(c), r1.max(r));
-        }
+    match map.known_bounds(margin) {
+        Some(b) => map.sub_geometry(b),
+        None => *map.geometry(),
     }
-    if c0 == usize::MAX {
-        return *g;
-    }
-    let (c0, r0) = (c0.saturating_sub(margin), r0.saturating_sub(margin));
-    let (c1, r1) = (
-        (c1 + margin).min(g.width() - 1),
-        (r1 + margin).min(g.height() - 1),
-    );
-    let corner =
-        g.origin() * nalgebra::Point2::new(c0 as f64 * g.resolution(), r0 as f64 * g.resolution());
-    GridGeometry::new(
-        g.resolution(),
-        crate::pose::pose(corner.x, corner.y, g.origin_yaw()),
-        c1 - c0 + 1,
-        r1 - r0 + 1,
-    )
-    .expect("a part of a valid grid")
 }

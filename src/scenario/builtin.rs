@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 /// The default scenario of `mrmap` with no arguments.
 pub const DEFAULT: &str = "classroom-three";
 
-const BUILTIN: [(&str, &str); 3] = [
+const BUILTIN: [(&str, &str); 4] = [
     ("arena1-two", include_str!("../../worlds/arena1-two.toml")),
     (
         "classroom-two",
@@ -18,6 +18,7 @@ const BUILTIN: [(&str, &str); 3] = [
         "classroom-three",
         include_str!("../../worlds/classroom-three.toml"),
     ),
+    ("two-rooms", include_str!("../../worlds/two-rooms.toml")),
 ];
 
 /// Names of the built-in scenarios.

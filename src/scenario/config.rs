@@ -1,5 +1,6 @@
 //! The scenario file format and its validation.
 
+use super::exchange::{ExchangeFile, ExchangeSpec, FiducialFile, FiducialSpec};
 use crate::error::{Error, Result};
 use crate::pose::{Pose2, pose, position};
 use crate::world::World;
@@ -196,6 +197,8 @@ pub struct RobotSpec {
     pub odometry: OdometryNoise,
     /// The robot's SLAM.
     pub slam: SlamSpec,
+    /// Its teammate detector; absent, mutual detection is off for this robot.
+    pub fiducial: Option<FiducialSpec>,
     /// The teleop script; empty means the robot stays where it is.
     pub script: Vec<ScriptStep>,
 }
@@ -222,6 +225,8 @@ pub struct Scenario {
     /// Cell size of the global (merged) map (m); the `global_resolution` key, default 0.01 as in
     /// the seed.
     pub global_resolution: f64,
+    /// How the robots share their maps.
+    pub exchange: ExchangeSpec,
 }
 
 #[derive(Deserialize)]
@@ -235,6 +240,7 @@ struct ScenarioFile {
     #[serde(default)]
     seed: u64,
     global_resolution: Option<f64>,
+    exchange: Option<ExchangeFile>,
     #[serde(default)]
     robots: Vec<RobotFile>,
 }
@@ -267,6 +273,7 @@ struct RobotFile {
     odometry: OdometryNoise,
     #[serde(default)]
     slam: SlamSpec,
+    fiducial: Option<FiducialFile>,
     #[serde(default)]
     script: Vec<StepFile>,
 }
@@ -289,22 +296,22 @@ struct StepFile {
 /// Largest allowed simulated duration, so that a typo cannot start a run of years.
 const MAX_DURATION: f64 = 24.0 * 3600.0;
 
-struct Checker<'a> {
+pub(super) struct Checker<'a> {
     path: &'a Path,
 }
 
 impl Checker<'_> {
-    fn fail(&self, field: &str, message: impl std::fmt::Display) -> Error {
+    pub(super) fn fail(&self, field: &str, message: impl std::fmt::Display) -> Error {
         Error::bad_input(self.path, format!("{field}: {message}"))
     }
-    fn finite(&self, field: &str, v: f64) -> Result<f64> {
+    pub(super) fn finite(&self, field: &str, v: f64) -> Result<f64> {
         if v.is_finite() {
             Ok(v)
         } else {
             Err(self.fail(field, format!("must be a finite number, found {v}")))
         }
     }
-    fn positive(&self, field: &str, v: f64) -> Result<f64> {
+    pub(super) fn positive(&self, field: &str, v: f64) -> Result<f64> {
         self.finite(field, v)?;
         if v > 0.0 {
             Ok(v)
@@ -312,7 +319,7 @@ impl Checker<'_> {
             Err(self.fail(field, format!("must be positive, found {v}")))
         }
     }
-    fn non_negative(&self, field: &str, v: f64) -> Result<f64> {
+    pub(super) fn non_negative(&self, field: &str, v: f64) -> Result<f64> {
         self.finite(field, v)?;
         if v >= 0.0 {
             Ok(v)
@@ -407,6 +414,10 @@ impl Scenario {
                 }
                 r
             },
+            exchange: match file.exchange {
+                Some(e) => e.check(&c)?,
+                None => ExchangeSpec::default(),
+            },
         })
     }
 
@@ -479,6 +490,10 @@ impl Scenario {
         c.positive(&f("slam.search_window_deg"), m.search_window_deg)?;
         c.non_negative(&f("slam.no_return_clear_range"), m.no_return_clear_range)?;
         c.positive(&f("slam.field_sigma_cells"), m.field_sigma_cells)?;
+        let fiducial = match r.fiducial {
+            Some(fs) => Some(fs.check(c, &f("fiducial"))?),
+            None => None,
+        };
         let mut script = Vec::with_capacity(r.script.len());
         for (k, s) in r.script.into_iter().enumerate() {
             let sf = |field: &str| f(&format!("script[{k}].{field}"));
@@ -517,6 +532,7 @@ impl Scenario {
             lidar,
             odometry: o,
             slam: m,
+            fiducial,
             script,
         })
     }

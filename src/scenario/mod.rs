@@ -4,7 +4,9 @@
 
 pub mod builtin;
 mod config;
+mod exchange;
 
 pub use config::{
     DriveLimits, LidarSpec, OdometryNoise, RobotSpec, Scenario, ScriptStep, SlamSpec, WorldSpec,
 };
+pub use exchange::{ExchangePolicy, ExchangeSpec, FiducialSpec, LinkSpec, ValidationSpec};

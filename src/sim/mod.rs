@@ -3,11 +3,13 @@
 
 pub mod bodies;
 pub mod drive;
+pub mod fiducial;
 pub mod lidar;
 pub mod odometry;
 pub mod physics;
 pub mod simulation;
 
+pub use fiducial::Detection;
 pub use simulation::{ScanReading, Simulation};
 
 use rand::SeedableRng;
@@ -18,6 +20,7 @@ use rand_chacha::ChaCha8Rng;
 pub(crate) enum Stream {
     Lidar = 1,
     Odometry = 2,
+    Fiducial = 3,
 }
 
 /// A random generator for one source of one robot, derived from the scenario's seed, so that adding

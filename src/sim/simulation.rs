@@ -2,6 +2,7 @@
 
 use super::bodies::BodyIndex;
 use super::drive::{DiffDrive, Teleop};
+use super::fiducial::{Detection, Fiducial, Target};
 use super::lidar::{Body, Lidar};
 use super::odometry::Odometry;
 use super::physics::Physics;
@@ -21,6 +22,8 @@ pub struct ScanReading {
     pub odometry: Pose2,
     /// Ranges (m), one per beam; `f32::INFINITY` where there was no return.
     pub ranges: Vec<f32>,
+    /// Teammates the fiducial detector saw at the scan time (empty without one).
+    pub detections: Vec<Detection>,
 }
 
 struct SimRobot {
@@ -30,6 +33,7 @@ struct SimRobot {
     override_command: Option<(f64, f64)>,
     odometry: Odometry,
     lidar: Lidar,
+    fiducial: Option<Fiducial>,
     next_scan: f64,
     truth: Pose2,
     distance: f64,
@@ -83,6 +87,7 @@ impl Simulation {
                 override_command: None,
                 odometry: Odometry::new(r.odometry, r.start, scenario.seed, i),
                 lidar: Lidar::new(r.lidar, scenario.seed, i),
+                fiducial: r.fiducial.map(|f| Fiducial::new(f, scenario.seed, i)),
                 next_scan: 0.0,
                 truth: r.start,
                 distance: 0.0,
@@ -192,6 +197,14 @@ impl Simulation {
             .fold(0.0, f64::max);
         let widest = bodies.iter().map(|b| b.radius).fold(0.0, f64::max);
         let index = BodyIndex::new(&bodies, reach + widest);
+        let targets: Vec<Target> = self
+            .robots
+            .iter()
+            .map(|r| Target {
+                pose: r.truth,
+                radius: r.spec.radius,
+            })
+            .collect();
         let mut readings = Vec::new();
         let mut near = Vec::new();
         let mut others = Vec::new();
@@ -204,11 +217,16 @@ impl Simulation {
             others.clear();
             others.extend(near.iter().map(|&j| bodies[j]));
             let ranges = r.lidar.scan(&self.caster, &r.truth, &others);
+            let detections = match &mut r.fiducial {
+                Some(f) => f.detect(&self.caster, &r.truth, i, &targets),
+                None => Vec::new(),
+            };
             readings.push(ScanReading {
                 robot: i,
                 time: self.time,
                 odometry: r.odometry.pose(),
                 ranges,
+                detections,
             });
         }
         readings

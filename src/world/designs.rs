@@ -38,11 +38,33 @@ pub fn classroom() -> World {
     c.into_world()
 }
 
+/// Two rooms of 6 × 5 m with no door between them and different furniture, at 0.02 m per
+/// pixel: a robot in each never sees the other's room, so no merge of their maps may be accepted.
+pub fn two_rooms() -> World {
+    let mut c = Canvas::new(12.4, 5.0, 0.02);
+    c.border(0.1).rect(6.1, 0.0, 6.3, 5.0); // the dividing wall
+    // West room: an L of cabinets, a table, a bin.
+    c.rect(0.1, 3.9, 1.7, 4.9)
+        .rect(0.1, 2.6, 0.7, 3.9)
+        .rect(2.6, 1.6, 4.0, 2.4)
+        .disc(4.9, 3.9, 0.3)
+        .segment(1.2, 0.6, 2.0, 1.2, 0.15);
+    // East room: pillars in a row, a long bench, a slanted panel.
+    for x in [7.4, 8.6, 9.8] {
+        c.rect(x, 2.3, x + 0.3, 2.6);
+    }
+    c.rect(10.6, 0.1, 12.3, 0.6)
+        .segment(11.0, 3.2, 11.8, 4.4, 0.12)
+        .disc(7.2, 4.3, 0.2);
+    c.into_world()
+}
+
 /// The shipped world drawn for an image file name (`arena1.png`, `classroom.png`).
 pub fn by_image_name(name: &str) -> Option<World> {
     match name {
         "arena1.png" => Some(arena1()),
         "classroom.png" => Some(classroom()),
+        "two-rooms.png" => Some(two_rooms()),
         _ => None,
     }
 }

@@ -1,0 +1,373 @@
+//! The headless run: a scenario simulated to its end, each robot mapping with its own SLAM, maps
+//! exchanged by the scenario's policy, and every output written atomically into the output
+//! directory (truth map, trajectories, scan log, maps, events, pictures, report).
+
+mod global;
+mod record;
+mod report;
+
+pub use report::{
+    ExchangeReport, GlobalReport, JsonPose, MergeLine, MergeOverTime, MergedMapReport, Report,
+    RobotReport, SlamReport, TimelinePoint, WorldReport,
+};
+
+use crate::error::{Error, Result};
+use crate::exchange::{Channel, Event, Exchange};
+use crate::grid::{MapServerMap, OccupancyGrid};
+use crate::io::atomic::{StagedDir, write_file_atomically, write_json};
+use crate::io::scan_log::{self, LogLidar};
+use crate::io::trajectory_csv;
+use crate::pose::{Pose2, position, xy_theta};
+use crate::robot::RobotAgent;
+use crate::scenario::{Scenario, builtin};
+use crate::score::score_map;
+use crate::sim::Simulation;
+use record::Recorder;
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// How to run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Output directory (replaced at the end of a successful run).
+    pub out: PathBuf,
+    /// Overrides the scenario's seed.
+    pub seed: Option<u64>,
+    /// Overrides the scenario's duration (s).
+    pub duration: Option<f64>,
+    /// Draw a progress bar on stderr.
+    pub progress: bool,
+}
+
+/// Runs `scenario` to its end and writes its outputs; returns the report.
+pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
+    if let Some(seed) = opts.seed {
+        scenario.seed = seed;
+    }
+    if let Some(d) = opts.duration {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(Error::bad_input(
+                "--duration",
+                format!("must be a positive number of seconds, found {d}"),
+            ));
+        }
+        scenario.duration = Some(d);
+    }
+    let world = builtin::load_world(&scenario)?;
+    let mut sim = Simulation::new(&scenario, &world)?;
+    let (end, stop_when_scripts_end) = match scenario.duration {
+        Some(d) => (d, false),
+        None => {
+            let end = scenario.script_end();
+            if end <= 0.0 {
+                return Err(Error::bad_input(
+                    &scenario.path,
+                    "duration: no robot has a script, so the run needs a `duration` (or --duration)",
+                ));
+            }
+            (end, true)
+        }
+    };
+    let total_steps = (end / scenario.dt).round().max(1.0) as u64;
+
+    let staged = StagedDir::new(&opts.out, "report.json")?;
+    let out = |name: &str| -> Result<(PathBuf, BufWriter<std::fs::File>)> {
+        let p = staged.path(name)?;
+        let f = std::fs::File::create(&p).map_err(|e| Error::output(&p, e))?;
+        Ok((p, BufWriter::with_capacity(1 << 20, f)))
+    };
+    let (traj_path, mut traj) = out("trajectories.csv")?;
+    let (scan_path, mut scans) = out("scans.log")?;
+    let io_err = |p: &PathBuf| {
+        let p = p.clone();
+        move |e: std::io::Error| Error::output(&p, e)
+    };
+    writeln!(
+        traj,
+        "time,robot,true_x,true_y,true_theta,odom_x,odom_y,odom_theta"
+    )
+    .map_err(io_err(&traj_path))?;
+    let names: Vec<String> = scenario.robots.iter().map(|r| r.name.clone()).collect();
+    let lidars: Vec<LogLidar> = scenario
+        .robots
+        .iter()
+        .map(|r| {
+            let (first_bearing, increment) = r.lidar.beam_angles();
+            LogLidar {
+                robot: r.name.clone(),
+                beams: r.lidar.beams,
+                first_bearing,
+                increment,
+                max_range: r.lidar.max_range,
+            }
+        })
+        .collect();
+    scan_log::write_header(&mut scans, &lidars).map_err(io_err(&scan_path))?;
+    let pictures = staged.path("pictures")?;
+    std::fs::create_dir_all(&pictures).map_err(|e| Error::output(&pictures, e))?;
+
+    let mut robots: Vec<RobotAgent> = scenario
+        .robots
+        .iter()
+        .enumerate()
+        .map(|(i, r)| RobotAgent::new(i, r))
+        .collect();
+    let mut exchange = Exchange::new(
+        scenario.exchange,
+        names.clone(),
+        scenario.robots.iter().map(|r| r.slam.resolution).collect(),
+    );
+    let starts: Vec<Pose2> = scenario.robots.iter().map(|r| r.start).collect();
+    let truth = world.to_map();
+    let truth_grid = truth.to_occupancy();
+    let mut recorder = Recorder::new(&names, &starts, &truth_grid, pictures.clone());
+    // True and odometry poses at each scan, in the robot's map frame (its start pose).
+    let mut truth_at_scans: Vec<Vec<Pose2>> = vec![Vec::new(); names.len()];
+    let mut odometry_at_scans: Vec<Vec<Pose2>> = vec![Vec::new(); names.len()];
+    let mut true_paths: Vec<Vec<Pose2>> = vec![Vec::new(); names.len()];
+    let (mut slam_seconds, mut exchange_seconds) = (0.0, 0.0);
+
+    let bar = progress_bar(opts.progress, total_steps);
+    let mut scan_counts = vec![0u64; names.len()];
+    let started = Instant::now();
+    write_truth_rows(&mut traj, &sim).map_err(io_err(&traj_path))?;
+    for step in 0..total_steps {
+        // Scans are taken at the start of a step: the truth they are scored against is this one.
+        let truth_now: Vec<Pose2> = (0..sim.robot_count()).map(|i| sim.truth(i).pose).collect();
+        for reading in sim.step() {
+            let i = reading.robot;
+            scan_counts[i] += 1;
+            scan_log::write_scan(&mut scans, &names, &reading).map_err(io_err(&scan_path))?;
+            truth_at_scans[i].push(starts[i].inverse() * truth_now[i]);
+            true_paths[i].push(truth_now[i]);
+            odometry_at_scans[i].push(reading.odometry);
+            let t = Instant::now();
+            robots[i].observe(&reading);
+            slam_seconds += t.elapsed().as_secs_f64();
+        }
+        write_truth_rows(&mut traj, &sim).map_err(io_err(&traj_path))?;
+        let t = Instant::now();
+        let positions: Vec<_> = (0..sim.robot_count())
+            .map(|i| position(&sim.truth(i).pose))
+            .collect();
+        let channel = Channel {
+            world: &world,
+            positions: &positions,
+        };
+        let published = exchange.tick(sim.time(), &robots, &channel);
+        exchange_seconds += t.elapsed().as_secs_f64();
+        for p in &published {
+            recorder.record(&exchange.merger_name(p.by), p)?;
+        }
+        if step % 64 == 0 {
+            bar.set_position(step);
+        }
+        if stop_when_scripts_end && sim.scripts_finished() {
+            break;
+        }
+    }
+    let wall_seconds = started.elapsed().as_secs_f64() - recorder.seconds;
+    bar.finish_and_clear();
+    traj.flush().map_err(io_err(&traj_path))?;
+    scans.flush().map_err(io_err(&scan_path))?;
+
+    truth.save(&staged.path("truth.yaml")?, None)?;
+    let mut robot_maps = Vec::with_capacity(robots.len());
+    for (i, r) in robots.iter().enumerate() {
+        let dir = format!("robots/{}", names[i]);
+        std::fs::create_dir_all(staged.path(&dir)?)
+            .map_err(|e| Error::output(staged.path(&dir).unwrap_or_default(), e))?;
+        let map = match r.slam().map() {
+            Some(m) => m.clone(),
+            None => OccupancyGrid::new(
+                crate::grid::GridGeometry::new(
+                    r.slam().options().resolution,
+                    Pose2::identity(),
+                    1,
+                    1,
+                )
+                .expect("a positive resolution"),
+            ),
+        };
+        MapServerMap::from_occupancy(&map).save(&staged.path(format!("{dir}/map.yaml"))?, None)?;
+        trajectory_csv::write(
+            &staged.path(format!("{dir}/trajectory.csv"))?,
+            r.trajectory(),
+        )?;
+        robot_maps.push(map);
+    }
+    write_pictures(
+        &staged,
+        &names,
+        &robots,
+        &robot_maps,
+        &truth_grid,
+        &starts,
+        &true_paths,
+    )?;
+    let merged_maps = global::write_merged_maps(&staged, &exchange, &robots, &names)?;
+    let (global, merges) = global::write_global(
+        &staged,
+        &exchange,
+        &robots,
+        &robot_maps,
+        &recorder,
+        &starts,
+        &truth_grid,
+        scenario.global_resolution,
+    )?;
+    let mut events = exchange.events().to_vec();
+    recorder.complete(&mut events);
+    write_file_atomically(
+        &staged.path("events.jsonl")?,
+        crate::exchange::events::to_json_lines(&events).as_bytes(),
+    )?;
+    let sim_seconds = sim.time();
+    global::write_timeline_plot(&pictures, &recorder.timeline, &names, sim_seconds)?;
+    let count = |f: fn(&Event) -> bool| events.iter().filter(|e| f(e)).count();
+    let exchange_report = ExchangeReport {
+        policy: exchange.policy().name().to_string(),
+        sends: count(|e| matches!(e, Event::Send { .. })),
+        receives: count(|e| matches!(e, Event::Receive { .. })),
+        failures: count(|e| matches!(e, Event::Failure { .. })),
+        bytes_sent: events
+            .iter()
+            .map(|e| match e {
+                Event::Send { bytes, .. } => *bytes,
+                _ => 0,
+            })
+            .sum(),
+        alignments: recorder.merges.len(),
+        timeline: recorder.timeline.clone(),
+        merges_over_time: recorder.merges.clone(),
+    };
+    let report = Report {
+        scenario: scenario.name.clone(),
+        scenario_file: scenario.path.display().to_string(),
+        seed: scenario.seed,
+        dt: scenario.dt,
+        steps: (sim_seconds / scenario.dt).round() as u64,
+        sim_seconds,
+        wall_seconds,
+        realtime_factor: sim_seconds / wall_seconds.max(1e-9),
+        slam_seconds,
+        exchange_seconds,
+        evaluation_seconds: recorder.seconds,
+        world: WorldReport {
+            image: scenario.world.image.display().to_string(),
+            resolution: world.geometry().resolution(),
+            width: world.geometry().width(),
+            height: world.geometry().height(),
+        },
+        robots: (0..sim.robot_count())
+            .map(|i| {
+                let t = sim.truth(i);
+                RobotReport {
+                    name: t.name,
+                    start_pose_world: JsonPose::from(&starts[i]),
+                    final_pose_world: JsonPose::from(&t.pose),
+                    final_pose_odometry: JsonPose::from(&t.odometry),
+                    distance_m: t.distance,
+                    collisions: t.collisions,
+                    scans: scan_counts[i],
+                    mutual_detection: robots[i].mutual_detection(),
+                    sightings: robots[i].sightings().len(),
+                    masked_beams: robots[i].masked_beams(),
+                    map: score_map(&robot_maps[i], &starts[i], &truth_grid),
+                    merged_map: merged_maps[i]
+                        .as_ref()
+                        .map(|(owners, map)| MergedMapReport {
+                            maps: owners.iter().map(|&o| names[o].clone()).collect(),
+                            score: score_map(map, &starts[i], &truth_grid),
+                        }),
+                    slam: report::slam_report(
+                        robots[i].slam(),
+                        &truth_at_scans[i],
+                        &odometry_at_scans[i],
+                    ),
+                }
+            })
+            .collect(),
+        global,
+        merges,
+        exchange: exchange_report,
+    };
+    write_json(&staged.path("report.json")?, &report)?;
+    staged.commit()?;
+    Ok(report)
+}
+
+/// `pictures/`: each robot's map with its SLAM trajectory, each map over the truth, and the truth
+/// with every robot's true trajectory.
+fn write_pictures(
+    staged: &StagedDir,
+    names: &[String],
+    robots: &[RobotAgent],
+    maps: &[OccupancyGrid],
+    truth: &OccupancyGrid,
+    starts: &[Pose2],
+    true_paths: &[Vec<Pose2>],
+) -> Result<()> {
+    use crate::pictures::{Picture, ROBOT_COLOURS, save_png};
+    let dir = staged.path("pictures")?;
+    for (i, name) in names.iter().enumerate() {
+        let colour = ROBOT_COLOURS[i % ROBOT_COLOURS.len()];
+        let poses: Vec<Pose2> = robots[i].trajectory().iter().map(|p| p.pose).collect();
+        let mut p = Picture::new(crate::pictures::known_part(&maps[i], 10));
+        p.map(&maps[i], &Pose2::identity())
+            .trajectory(&poses, colour, &format!("{name} slam"));
+        save_png(
+            &p.finish(&format!("{name}: own map, own frame")),
+            &dir.join(format!("{name}_map.png")),
+        )?;
+        let mut p = Picture::new(*truth.geometry());
+        p.comparison(&maps[i], &starts[i], truth, 1.0);
+        save_png(
+            &p.finish(&format!("{name}: map over the truth (1 cell tolerance)")),
+            &dir.join(format!("{name}_vs_truth.png")),
+        )?;
+    }
+    let mut p = Picture::new(*truth.geometry());
+    p.map(truth, &Pose2::identity());
+    for (i, name) in names.iter().enumerate() {
+        p.trajectory(&true_paths[i], ROBOT_COLOURS[i % ROBOT_COLOURS.len()], name);
+    }
+    save_png(
+        &p.finish("truth with true trajectories"),
+        &dir.join("truth_trajectories.png"),
+    )
+}
+
+fn write_truth_rows(out: &mut impl Write, sim: &Simulation) -> std::io::Result<()> {
+    for i in 0..sim.robot_count() {
+        let t = sim.truth(i);
+        let (x, y, th) = xy_theta(&t.pose);
+        let (ox, oy, oth) = xy_theta(&t.odometry);
+        writeln!(
+            out,
+            "{:.4},{},{x:.6},{y:.6},{th:.6},{ox:.6},{oy:.6},{oth:.6}",
+            sim.time(),
+            t.name
+        )?;
+    }
+    Ok(())
+}
+
+fn progress_bar(visible: bool, steps: u64) -> indicatif::ProgressBar {
+    if !visible {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::with_draw_target(
+        Some(steps),
+        indicatif::ProgressDrawTarget::stderr(),
+    );
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} simulating [{bar:40}] {percent:>3}% {pos}/{len} steps, eta {eta}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    bar
+}
