@@ -161,7 +161,8 @@ impl Simulation {
         }
         self.physics.step();
         self.steps += 1;
-        self.time = self.steps as f64 * self.dt;
+        // Rounded to the nanosecond: 0.1 s steps otherwise print as 90.10000000000001 s.
+        self.time = (self.steps as f64 * self.dt * 1e9).round() / 1e9;
         for (i, r) in self.robots.iter_mut().enumerate() {
             let new_pose = self.physics.pose(i);
             r.distance += (position(&new_pose) - position(&r.truth)).norm();
