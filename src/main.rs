@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    restore_default_sigpipe();
     let cli = Cli::parse();
     match dispatch(cli) {
         Ok(code) => code,
@@ -24,6 +25,16 @@ fn main() -> ExitCode {
                 .is_some_and(mrmap::Error::is_bad_input);
             ExitCode::from(if bad_input { 2 } else { 1 })
         }
+    }
+}
+
+/// `mrmap run … | head` must end quietly when `head` closes the pipe, as Unix tools do, instead of
+/// panicking in `println!` (Rust ignores SIGPIPE by default).
+fn restore_default_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: called first thing in main, before any thread exists; SIG_DFL is a valid handler.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
 

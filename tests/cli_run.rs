@@ -290,3 +290,20 @@ fn bad_flags_and_missing_files_exit_with_code_2() {
     assert_eq!(out.code, 2, "{}", out.stderr);
     assert!(env.path().join("precious/thesis.tex").is_file());
 }
+
+#[test]
+fn a_closed_stdout_ends_the_program_quietly_instead_of_panicking() {
+    let env = TestEnv::new();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_mrmap"))
+        .args(["run", "arena1-two", "--out", "a", "--duration", "1", "-q"])
+        .current_dir(env.path())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Nobody reads the summary: closing the pipe makes the first print fail.
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}

@@ -331,7 +331,8 @@ impl Exchange {
                 }
             };
             let parts = match self.spec.policy {
-                ExchangePolicy::Peer { .. } => match self.robot_view(i, robots, None) {
+                ExchangePolicy::Peer { .. } => match self.view_of(MergerId::Robot(i), robots, None)
+                {
                     Some(v) => v.parts,
                     None => continue,
                 },
@@ -399,11 +400,7 @@ impl Exchange {
 
     /// The sources a merger aligns: its own map first (a robot's), then each received message's
     /// parts fused, by sender.
-    fn sources<'a>(
-        &'a self,
-        by: MergerId,
-        _robots: &'a [RobotAgent],
-    ) -> Option<(Vec<MapSource<'a>>, Vec<&'a Received>)> {
+    fn sources(&self, by: MergerId) -> Option<(Vec<MapSource<'_>>, Vec<&Received>)> {
         let mut sources = Vec::new();
         let inbox = match by {
             MergerId::Robot(i) => {
@@ -439,22 +436,13 @@ impl Exchange {
 
     /// A merger's merged map at `resolution` (its first source's own by default), from the
     /// transforms already valid (no alignment).
-    fn robot_view(
-        &self,
-        i: usize,
-        robots: &[RobotAgent],
-        resolution: Option<f64>,
-    ) -> Option<MergedView> {
-        self.view_of(MergerId::Robot(i), robots, resolution)
-    }
-
     fn view_of(
         &self,
         by: MergerId,
         robots: &[RobotAgent],
         resolution: Option<f64>,
     ) -> Option<MergedView> {
-        let (sources, received) = self.sources(by, robots)?;
+        let (sources, received) = self.sources(by)?;
         let poses = self.merger(by).join_valid(&sources);
         let resolution = resolution.unwrap_or(self.resolutions[sources[0].owner]);
         compose(
@@ -471,7 +459,7 @@ impl Exchange {
     /// Robot `i`'s merged map now at its own resolution: its own map and the partial maps of
     /// every teammate whose transform is valid.
     pub fn merged_view(&self, i: usize, robots: &[RobotAgent]) -> Option<MergedView> {
-        self.robot_view(i, robots, None)
+        self.view_of(MergerId::Robot(i), robots, None)
     }
 
     /// Robot `i`'s merged map at `resolution`.
@@ -481,7 +469,7 @@ impl Exchange {
         robots: &[RobotAgent],
         resolution: f64,
     ) -> Option<MergedView> {
-        self.robot_view(i, robots, Some(resolution))
+        self.view_of(MergerId::Robot(i), robots, Some(resolution))
     }
 
     /// The server's global map at `resolution` from the latest maps it received (frame of the
@@ -497,7 +485,7 @@ impl Exchange {
         }
         let n = self.names.len();
         let (round, view, copies) = {
-            let (sources, received) = self.sources(by, robots)?;
+            let (sources, received) = self.sources(by)?;
             let mut sightings: Vec<&[Sighting]> = vec![&[]; n];
             let mut trajectories: Vec<Option<&[TrajectoryPoint]>> = vec![None; n];
             if let MergerId::Robot(i) = by {
