@@ -141,7 +141,8 @@ impl MapMerger {
         }
         let started = Instant::now();
         let valid = self.pairs.get(&key).and_then(|m| m.validator.transform());
-        let suggested = hint(a.owner, b.owner);
+        // A valid pair is tracked from its own transform: a hint would add nothing.
+        let suggested = valid.is_none().then(|| hint(a.owner, b.owner)).flatten();
         let alignment = match valid {
             Some(t) => align_near(a.map, b.map, &self.align, &t),
             None => align(a.map, b.map, &self.align, suggested),
@@ -161,7 +162,7 @@ impl MapMerger {
             b: b.owner,
             alignment,
             realigned: true,
-            hinted: valid.is_none() && suggested.is_some(),
+            hinted: suggested.is_some(),
             state,
             transform: memory.validator.transform(),
             millis,

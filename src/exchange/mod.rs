@@ -130,18 +130,13 @@ impl Exchange {
             dirty: false,
             own: None,
         };
-        let first_round = match spec.policy {
-            ExchangePolicy::None => f64::INFINITY,
-            ExchangePolicy::Centralized { rate_hz } => 1.0 / rate_hz,
-            ExchangePolicy::Peer { period_s } => period_s,
-        };
         let n = names.len();
         Self {
             spec,
             link: LinkModel::new(spec.link),
             names,
             resolutions,
-            next_round: first_round,
+            next_round: spec.policy.period_s(),
             in_flight: Vec::new(),
             sequence: vec![0; n],
             peers: (0..n).map(|_| mergeable()).collect(),
@@ -167,23 +162,14 @@ impl Exchange {
         &self.events
     }
 
-    /// The events, for the run to complete with the truth (transform errors, scores).
-    pub fn events_mut(&mut self) -> &mut Vec<Event> {
-        &mut self.events
-    }
-
     /// One simulation step at `time`: deliveries, the round's sends if one is due, and the merges
     /// of whoever received something.
     pub fn tick(&mut self, time: f64, robots: &[RobotAgent], channel: &Channel) -> Vec<Published> {
         self.note_sightings(time, robots);
         self.deliver(time, channel);
-        // Half a step of slack: rounds fall on the step whose clock rounds to them.
+        // A microsecond of slack: a round falls on the step whose clock reads its time.
         if time + 1e-6 >= self.next_round {
-            self.next_round += match self.spec.policy {
-                ExchangePolicy::None => f64::INFINITY,
-                ExchangePolicy::Centralized { rate_hz } => 1.0 / rate_hz,
-                ExchangePolicy::Peer { period_s } => period_s,
-            };
+            self.next_round += self.spec.policy.period_s();
             self.refresh_own_maps(robots);
             self.send_round(time, robots, channel);
         }
@@ -434,6 +420,13 @@ impl Exchange {
         }
     }
 
+    fn merger_mut(&mut self, by: MergerId) -> &mut MapMerger {
+        match by {
+            MergerId::Robot(i) => &mut self.peers[i].merger,
+            MergerId::Server => &mut self.server.merger,
+        }
+    }
+
     /// A merger's merged map at `resolution` (its first source's own by default), from the
     /// transforms already valid (no alignment).
     fn view_of(
@@ -484,7 +477,7 @@ impl Exchange {
             MergerId::Server => self.server.dirty = false,
         }
         let n = self.names.len();
-        let (round, view, copies) = {
+        let (round, view, copies, merger) = {
             let (sources, received) = self.sources(by)?;
             let mut sightings: Vec<&[Sighting]> = vec![&[]; n];
             let mut trajectories: Vec<Option<&[TrajectoryPoint]>> = vec![None; n];
@@ -499,6 +492,7 @@ impl Exchange {
             let hint = |a: usize, b: usize| -> Option<Pose2> {
                 hints::rendezvous_hint(a, b, &sightings, &trajectories)
             };
+            // A copy learns while the sources borrow the inbox; it replaces the original below.
             let mut merger = self.merger(by).clone();
             let round = merger.merge(&sources, &hint);
             let resolution = self.resolutions[sources[0].owner];
@@ -512,15 +506,10 @@ impl Exchange {
                 self.spec.fusion,
             );
             let copies: Vec<OccupancyGrid> = sources.iter().map(|s| s.map.clone()).collect();
-            drop(sources);
-            drop(received);
-            match by {
-                MergerId::Robot(i) => self.peers[i].merger = merger,
-                MergerId::Server => self.server.merger = merger,
-            }
-            (round, view?, copies)
+            (round, view, copies, merger)
         };
-        Some(self.publish(time, by, copies, view, round))
+        *self.merger_mut(by) = merger;
+        Some(self.publish(time, by, copies, view?, round))
     }
 
     fn publish(

@@ -43,7 +43,7 @@ pub(super) fn write_merged_maps(
 }
 
 /// `global.yaml` and `pictures/global.png`: the server's global map (centralized), the most
-/// complete robot's merged map (peer), or the final maps merged once (no exchange); at
+/// complete of the robots' `merged` maps (peer), or the final maps merged once (no exchange); at
 /// `resolution`. Returns the report's `global` and `merges`.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn write_global(
@@ -51,6 +51,7 @@ pub(super) fn write_global(
     exchange: &Exchange,
     robots: &[RobotAgent],
     robot_maps: &[OccupancyGrid],
+    merged: &[Merged],
     recorder: &Recorder,
     starts: &[Pose2],
     truth: &OccupancyGrid,
@@ -62,14 +63,11 @@ pub(super) fn write_global(
             offline(robot_maps, recorder, &names, resolution, exchange.fusion())?
         }
         ExchangePolicy::Peer { .. } => {
-            let views: Vec<Option<MergedView>> = (0..robots.len())
-                .map(|i| exchange.merged_view(i, robots))
-                .collect();
             // The most complete: most robots held, then most known cells.
             let best = (0..robots.len())
                 .max_by_key(|&i| {
-                    views[i].as_ref().map_or((0, 0, 0), |v| {
-                        (v.contributors.len(), known_cells(&v.fused), usize::MAX - i)
+                    merged[i].as_ref().map_or((0, 0, 0), |(held, map)| {
+                        (held.len(), known_cells(map), usize::MAX - i)
                     })
                 })
                 .unwrap_or(0);

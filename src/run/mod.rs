@@ -212,6 +212,7 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         &exchange,
         &robots,
         &robot_maps,
+        &merged_maps,
         &recorder,
         &starts,
         &truth_grid,

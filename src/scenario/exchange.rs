@@ -26,6 +26,15 @@ pub enum ExchangePolicy {
 }
 
 impl ExchangePolicy {
+    /// Seconds between rounds (infinite without exchange).
+    pub fn period_s(&self) -> f64 {
+        match self {
+            ExchangePolicy::None => f64::INFINITY,
+            ExchangePolicy::Centralized { rate_hz } => 1.0 / rate_hz,
+            ExchangePolicy::Peer { period_s } => *period_s,
+        }
+    }
+
     /// `none`, `centralized` or `peer`.
     pub fn name(&self) -> &'static str {
         match self {
