@@ -256,7 +256,9 @@ fn evaluate_merge(
     json: Option<PathBuf>,
 ) -> anyhow::Result<()> {
     use mrmap::merge::AlignOptions;
-    use mrmap::merge::evaluation::{cases, run_case, standard_sources, summarise};
+    use mrmap::merge::evaluation::{
+        cases, run_case, standard_sources, summarise, summarise_sources,
+    };
     let data = data.or_else(|| {
         let d = PathBuf::from("../shared/data/maps");
         d.is_dir().then_some(d)
@@ -281,21 +283,26 @@ fn evaluate_merge(
         .collect();
     bar.finish_and_clear();
     let summary = summarise(&results);
-    println!(
-        "{:<34} {:>5} {:>7} {:>5} {:>7} {:>7} {:>9}",
-        "band", "cases", "success", "wrong", "refused", "rate", "median ms"
-    );
-    for s in &summary {
+    let by_source = summarise_sources(&results);
+    for (title, table) in [("band", &summary), ("source", &by_source)] {
         println!(
-            "{:<34} {:>5} {:>7} {:>5} {:>7} {:>6.1}% {:>9.1}",
-            s.band,
-            s.cases,
-            s.success,
-            s.wrong,
-            s.refused,
-            100.0 * s.rate,
-            s.median_ms
+            "{:<28} {:>5} {:>7} {:>5} {:>7} {:>9} {:>7} {:>9}",
+            title, "cases", "success", "wrong", "refused", "ambiguous", "rate", "median ms"
         );
+        for s in table {
+            println!(
+                "{:<28} {:>5} {:>7} {:>5} {:>7} {:>9} {:>6.1}% {:>9.1}",
+                s.band,
+                s.cases,
+                s.success,
+                s.wrong,
+                s.refused,
+                s.ambiguous,
+                100.0 * s.rate,
+                s.median_ms
+            );
+        }
+        println!();
     }
     let wrong = results
         .iter()
@@ -305,7 +312,7 @@ fn evaluate_merge(
     if let Some(path) = json {
         mrmap::io::atomic::write_json(
             &path,
-            &serde_json::json!({ "summary": summary, "cases": results }),
+            &serde_json::json!({ "summary": summary, "by_source": by_source, "cases": results }),
         )?;
     }
     Ok(())

@@ -33,14 +33,30 @@ impl Agreement {
 }
 
 /// Agreement of `b` placed in `a`'s frame by `b_in_a` (the pose of `b`'s frame in `a`'s frame).
-/// Each known cell of `b` is compared with the cell of `a` under its centre. (The map from `b`'s
-/// cell indices to `a`'s cell coordinates is affine: it is stepped, not recomputed per cell.)
+/// Each known cell of `b` is compared with the cell of `a` under its centre.
 pub fn agreement(a: &OccupancyGrid, b: &OccupancyGrid, b_in_a: &Pose2) -> Agreement {
-    let (ga, gb) = (a.geometry(), b.geometry());
     let mut result = Agreement {
         agree: 0,
         disagree: 0,
     };
+    for_each_overlap(a, b, b_in_a, |ib, ia| match (b.state(ib), a.state(ia)) {
+        (CellState::Unknown, _) | (_, CellState::Unknown) => {}
+        (sb, sa) if sb == sa => result.agree += 1,
+        _ => result.disagree += 1,
+    });
+    result
+}
+
+/// Calls `visit(index in b, index in a)` for every cell of `b` whose centre, placed in `a`'s frame
+/// by `b_in_a`, falls inside `a`. (The map from `b`'s cell indices to `a`'s cell coordinates is
+/// affine: it is stepped, not recomputed per cell.)
+pub fn for_each_overlap(
+    a: &OccupancyGrid,
+    b: &OccupancyGrid,
+    b_in_a: &Pose2,
+    mut visit: impl FnMut(usize, usize),
+) {
+    let (ga, gb) = (a.geometry(), b.geometry());
     let at = |c: f64, r: f64| ga.to_cell_coords(&(b_in_a * gb.from_cell_coords(c + 0.5, r + 0.5)));
     let o = at(0.0, 0.0);
     let (dc, dr) = {
@@ -52,22 +68,13 @@ pub fn agreement(a: &OccupancyGrid, b: &OccupancyGrid, b_in_a: &Pose2) -> Agreem
     for row in 0..gb.height() {
         let (rx, ry) = (o.0 + row as f64 * dr.0, o.1 + row as f64 * dr.1);
         for col in 0..gb.width() {
-            let sb = b.state(gb.index(col, row));
-            if sb == CellState::Unknown {
-                continue;
-            }
             let (x, y) = (rx + col as f64 * dc.0, ry + col as f64 * dc.1);
             if x < 0.0 || y < 0.0 || x >= wa || y >= ha {
                 continue;
             }
-            match a.state(ga.index(x as usize, y as usize)) {
-                CellState::Unknown => {}
-                sa if sa == sb => result.agree += 1,
-                _ => result.disagree += 1,
-            }
+            visit(gb.index(col, row), ga.index(x as usize, y as usize));
         }
     }
-    result
 }
 
 #[cfg(test)]

@@ -1,22 +1,26 @@
 //! Pairwise alignment: the rigid transforms that place map B in map A's frame, found without any
 //! knowledge of the robots' poses, verified on the maps themselves.
 //!
-//! 1. Rotation candidates from the Hough spectra of both maps' walls (Carpin 2008), each with its
-//!    half-turn twin (a spectrum repeats every π).
+//! 1. Rotation candidates from the Hough spectra of both maps' walls (Carpin 2008), taken at the
+//!    coarser input's cell size, each with its half-turn twin (a spectrum repeats every π).
 //! 2. For each, a correlative search over every translation that makes the maps overlap, on a
 //!    coarse likelihood field of A, by branch and bound (Olson 2009; the SLAM matcher with a
 //!    window the size of the maps), keeping a few distinct local maxima.
-//! 3. Each candidate refined on a field at the coarser input's resolution: a small correlative
-//!    search, then Gauss–Newton (sub-cell, sub-degree).
-//! 4. Verification on the grids: the Birk & Carpin acceptance index over the cells known in
-//!    both, the overlap area, and how much of B's wall inside A's known area lies on A's walls.
-//!    Thresholds are areas and lengths in metres, so they hold across resolutions.
+//! 3. Those ranked again by their two-way evidence on the coarse grids ([`super::verify`]): the
+//!    field only sees B's walls, an alias that leaves A's walls in B's open space does not.
+//! 4. The best refined on a field at the coarser input's resolution (a small correlative search,
+//!    then Gauss–Newton), and those the evidence does not rule out once more on the finer input's
+//!    cells with a narrow kernel (sub-cell, sub-degree).
+//! 5. Verification on the grids at the coarser input's cell size: walls of either map confirmed
+//!    by the other within a cell, walls standing in the other's free space, the overlap area, and
+//!    the Birk & Carpin acceptance index. Thresholds are areas and lengths in metres, so they hold
+//!    across resolutions.
 //!
 //! "No valid transform" is an answer: when nothing passes, or when two distinct transforms pass
 //! with nearly the same score (a symmetric or repetitive map), the pair is not merged.
 
-use super::acceptance::agreement;
 use super::hough;
+use super::verify::Verifier;
 use crate::grid::resample::PlacedGrid;
 use crate::grid::{CellState, GridGeometry, OccupancyGrid};
 use crate::pose::{Pose2, angle_distance, normalize_angle, pose, xy_theta};
@@ -33,13 +37,13 @@ pub struct AlignOptions {
     pub coarse_resolution: Option<f64>,
     /// Rotation peaks taken from the Hough spectra (each also tried turned by π). Default 4.
     pub rotation_peaks: usize,
-    /// Local maxima kept per rotation. Default 4.
+    /// Local maxima kept per rotation. Default 8.
     pub hypotheses_per_rotation: usize,
     /// Candidates refined at full resolution. Default 10.
     pub refined: usize,
     /// Least acceptance index (agree / (agree + disagree)). Default 0.95.
     pub min_acceptance: f64,
-    /// Least share of B's wall inside A's known area that lies on A's walls. Default 0.85.
+    /// Least share of the walls inside the other map's known area that it confirms. Default 0.85.
     pub min_wall_match: f64,
     /// Least area known in both maps (m²). Default 2.
     pub min_overlap_m2: f64,
@@ -56,8 +60,8 @@ impl Default for AlignOptions {
     fn default() -> Self {
         Self {
             coarse_resolution: None,
-            rotation_peaks: 4,
-            hypotheses_per_rotation: 4,
+            rotation_peaks: 3,
+            hypotheses_per_rotation: 8,
             refined: 10,
             min_acceptance: 0.95,
             min_wall_match: 0.85,
@@ -87,12 +91,15 @@ pub struct Hypothesis {
     pub overlap_cells: usize,
     /// Area known in both (m²).
     pub overlap_m2: f64,
-    /// Share of B's wall inside A's known area lying on A's walls.
+    /// Share of the walls, of both maps, inside the other's known area that the other confirms
+    /// (within a cell).
     pub wall_match: f64,
-    /// Length of B's wall lying on A's walls (m).
+    /// Length of wall the maps share (m).
     pub matched_wall_m: f64,
-    /// What ranks hypotheses: metres of B's wall on A's walls, less five times the metres of B's wall
-    /// inside A's known area that contradict it, times the acceptance index squared.
+    /// Length of wall, of either map, standing in the other's free space (m).
+    pub contradicting_wall_m: f64,
+    /// What ranks hypotheses: metres of shared wall less five times the metres of contradicting
+    /// wall (see [`super::verify`]).
     pub score: f64,
     /// Passes every threshold.
     pub valid: bool,
@@ -177,6 +184,12 @@ pub fn wall_points(grid: &OccupancyGrid, resolution: f64) -> Vec<Point2<f64>> {
     out
 }
 
+/// At most `n` of `points`, evenly spread through the list.
+fn evenly(points: &[Point2<f64>], n: usize) -> Vec<Point2<f64>> {
+    let stride = points.len().div_ceil(n.max(1)).max(1);
+    points.iter().step_by(stride).copied().collect()
+}
+
 fn bounding_box(points: &[Point2<f64>]) -> (Point2<f64>, Point2<f64>) {
     let mut lo = Point2::new(f64::MAX, f64::MAX);
     let mut hi = Point2::new(f64::MIN, f64::MIN);
@@ -188,6 +201,11 @@ fn bounding_box(points: &[Point2<f64>]) -> (Point2<f64>, Point2<f64>) {
 }
 
 const SPECTRUM_BINS: usize = 180;
+const COARSE_MIN: f64 = 0.1;
+/// Wall points the Hough spectra use at most.
+const SPECTRUM_POINTS: usize = 4000;
+/// Wall points the last refinement uses at most.
+const NATIVE_POINTS: usize = 3000;
 /// Wall points the global search uses at most (the harness measured no loss from 300 to 100).
 const GLOBAL_SEARCH_POINTS: usize = 100;
 /// Wall points the local refinement search uses at most.
@@ -200,6 +218,12 @@ const CONTRADICTION_WEIGHT: f64 = 5.0;
 /// How far around a hint or a known transform the search looks (m, rad).
 const NEAR_WINDOW_M: f64 = 1.0;
 const NEAR_WINDOW_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
+/// Kernel width (σ, in cells of the coarser input) of the last refinement, on the finer input's
+/// cells: narrower than the search's, for sub-cell precision once in the basin (the harness:
+/// rotation errors above 1° on twice-coarser maps went from 6 cases in 224 to 2 against 1.5).
+const NATIVE_SIGMA: f64 = 0.7;
+/// Coarse candidates ranked by their two-way evidence, per candidate refined.
+const PREFILTERED: usize = 4;
 /// What a wall point of B costs where A knows free space, against 1 for a point on A's wall.
 const FREE_PENALTY: f32 = 0.5;
 const NO_PRIOR: MotionPrior = MotionPrior {
@@ -237,8 +261,12 @@ fn align_searching(
     hint: Option<Pose2>,
     global_search: bool,
 ) -> Alignment {
+    // Saved maps are mostly unexplored: the work below scales with the grids' area.
+    let (a, b) = (&a.cropped(1), &b.cropped(1));
     let fine = a.geometry().resolution().max(b.geometry().resolution());
-    let coarse = options.coarse_resolution.unwrap_or((2.5 * fine).max(0.1));
+    let coarse = options
+        .coarse_resolution
+        .unwrap_or((2.5 * fine).max(COARSE_MIN));
     let a_coarse = axis_aligned(a, coarse);
     let a_fine = axis_aligned(a, fine);
     // Both at the coarser input's cell size, so that the acceptance index compares like with like.
@@ -274,11 +302,13 @@ fn align_searching(
     // The last refinement runs on the finer input's cells (the same kernel width in metres), with
     // every wall cell of B: the coarser map's cells quantise, but their mean does not.
     let finest = a.geometry().resolution().min(b.geometry().resolution());
-    let (field_native, pb_native) = if finest < fine {
-        let field = LikelihoodField::of_map(&axis_aligned(a, finest), 1.5 * fine / finest, 0);
-        (Some(field), wall_points(b, b.geometry().resolution()))
-    } else {
-        (None, Vec::new())
+    let (field_native, pb_native) = {
+        let field =
+            LikelihoodField::of_map(&axis_aligned(a, finest), NATIVE_SIGMA * fine / finest, 0);
+        (
+            field,
+            evenly(&wall_points(b, b.geometry().resolution()), NATIVE_POINTS),
+        )
     };
 
     // Rotations: the spectra's peaks and their half-turn twins, and the hint's.
@@ -287,8 +317,19 @@ fn align_searching(
     };
     let (sa, sb) = if global_search {
         (
-            hough::spectrum(&centred(&pa, a_centre), SPECTRUM_BINS, coarse),
-            hough::spectrum(&centred(&pb_coarse, b_centre), SPECTRUM_BINS, coarse),
+            hough::spectrum(
+                &centred(
+                    &evenly(&wall_points(&a_fine, fine), SPECTRUM_POINTS),
+                    a_centre,
+                ),
+                SPECTRUM_BINS,
+                fine,
+            ),
+            hough::spectrum(
+                &centred(&evenly(&pb_fine, SPECTRUM_POINTS), b_centre),
+                SPECTRUM_BINS,
+                fine,
+            ),
         )
     } else {
         (Vec::new(), Vec::new())
@@ -355,12 +396,31 @@ fn align_searching(
             &NO_PRIOR,
         ));
     }
+    // The coarse field only sees B's walls; an alias that puts A's walls in B's open space scores
+    // as well there. The two-way evidence on the coarse grids, cheap at that size, ranks the
+    // candidates worth refining.
     coarse_hits.sort_by(|x, y| y.score.total_cmp(&x.score));
-    coarse_hits.truncate(options.refined);
+    coarse_hits.truncate(PREFILTERED * options.refined);
+    let b_coarse = axis_aligned(b, coarse);
+    let coarse_verifier = Verifier::new(&a_coarse, &b_coarse);
+    let mut ranked: Vec<(f64, _)> = coarse_hits
+        .into_iter()
+        .map(|hit| {
+            let e = coarse_verifier.evidence(&(hit.pose * from_centre));
+            let s = e.matched_wall_m() - CONTRADICTION_WEIGHT * e.contradicting_wall_m();
+            (s, hit)
+        })
+        .collect();
+    ranked.sort_by(|x, y| y.0.total_cmp(&x.0));
+    let coarse_hits: Vec<_> = ranked
+        .into_iter()
+        .take(options.refined)
+        .map(|(_, hit)| hit)
+        .collect();
 
     let local = CorrelativeMatcher::new(CorrelativeOptions {
         linear_window: 2.0 * coarse,
-        angular_window: 2.0 * bin,
+        angular_window: 1.0 * bin,
         min_score: 0.0,
     });
     let refiner = GaussNewtonRefiner::new(GaussNewtonOptions {
@@ -368,27 +428,26 @@ fn align_searching(
         iterations: 30,
         tolerance: 1e-6,
     });
+    let verifier = Verifier::new(&a_fine, &b_fine);
     let mut hypotheses: Vec<Hypothesis> = Vec::new();
-    let (fine_c, fine_search_c, native_c) = (
-        centred_points(&pb_fine),
-        centred_points(&pb_fine_search),
-        centred_points(&pb_native),
-    );
+    let (fine_search_c, native_c) = (centred_points(&pb_fine_search), centred_points(&pb_native));
     for hit in &coarse_hits {
         let start = hit.pose;
         let lattice = local
             .best_match(&field_fine, &fine_search_c, &start, &NO_PRIOR)
             .map_or(start, |m| m.pose);
-        let mut refined_c = refiner.refine(&field_fine, &fine_c, &lattice);
-        if let Some(field) = &field_native {
-            refined_c = refiner.refine(field, &native_c, &refined_c);
-        }
-        let refined = refined_c * from_centre;
-        let mut h = verify(&a_fine, &b_fine, &field_fine, &pb_fine, &refined, options);
-        h.fit = match &field_native {
-            Some(field) => GaussNewtonRefiner::score(field, &native_c, &refined_c),
-            None => GaussNewtonRefiner::score(&field_fine, &fine_c, &refined_c),
+        let basin_c = refiner.refine(&field_fine, &fine_search_c, &lattice);
+        let mut h = verify(&verifier, &(basin_c * from_centre), options);
+        // The precise pass, on every wall cell, only for candidates the evidence does not
+        // already rule out (most aliases score nothing).
+        let refined_c = if h.score > 0.0 {
+            let r = refiner.refine(&field_native, &native_c, &basin_c);
+            h = verify(&verifier, &(r * from_centre), options);
+            r
+        } else {
+            basin_c
         };
+        h.fit = GaussNewtonRefiner::score(&field_native, &native_c, &refined_c);
         // Two refinements of one basin: the verification figures cannot tell a degree apart, the
         // fit on the finest field can.
         let duplicate = hypotheses.iter_mut().find(|o| {
@@ -436,65 +495,31 @@ fn align_searching(
     }
 }
 
-/// The verification figures of `b` placed in `a` by `transform`.
-fn verify(
-    a_fine: &OccupancyGrid,
-    b_fine: &OccupancyGrid,
-    field_fine: &LikelihoodField,
-    pb_fine: &[Point2<f64>],
-    transform: &Pose2,
-    options: &AlignOptions,
-) -> Hypothesis {
-    let agreement = agreement(a_fine, b_fine, transform);
-    let rb = b_fine.geometry().resolution();
-    let overlap_m2 = agreement.overlap() as f64 * rb * rb;
-    let g = a_fine.geometry();
-    let fine = g.resolution();
-    // On a wall: within about two cells (the field of a σ = 1.5 kernel at 2 cells).
-    let on_wall = (-0.5f64 * (2.0 / 1.5f64).powi(2)).exp();
-    let (mut inside, mut matched) = (0usize, 0usize);
-    for p in pb_fine {
-        let q = transform * p;
-        let Some((c, r)) = g.cell_of(&q) else {
-            continue;
-        };
-        if a_fine.state(g.index(c, r)) == CellState::Unknown
-            && field_fine.at(c as i32, r as i32) == 0.0
-        {
-            continue;
-        }
-        inside += 1;
-        let (u, v) = g.to_cell_coords(&q);
-        if field_fine.interpolate(u, v).0 >= on_wall {
-            matched += 1;
-        }
-    }
-    let wall_match = if inside == 0 {
-        0.0
-    } else {
-        matched as f64 / inside as f64
-    };
-    let matched_wall_m = matched as f64 * fine;
-    let acceptance = agreement.acceptance();
-    let (x, y, theta) = xy_theta(transform);
-    let score = (matched_wall_m - CONTRADICTION_WEIGHT * (inside - matched) as f64 * fine).max(0.0)
-        * acceptance
-        * acceptance;
+/// The verification figures of the evidence for `transform`.
+fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hypothesis {
+    let e = verifier.evidence(transform);
+    let (matched_wall_m, contradicting_wall_m) = (e.matched_wall_m(), e.contradicting_wall_m());
+    let acceptance = e.agreement.acceptance();
+    let wall_match = e.wall_match();
+    let overlap_m2 = e.overlap_m2();
+    let score = (matched_wall_m - CONTRADICTION_WEIGHT * contradicting_wall_m).max(0.0);
     let valid = acceptance >= options.min_acceptance
         && wall_match >= options.min_wall_match
         && overlap_m2 >= options.min_overlap_m2
         && matched_wall_m >= options.min_matched_wall_m
         && score >= options.min_score_m;
+    let (x, y, theta) = xy_theta(transform);
     Hypothesis {
         transform: *transform,
         x,
         y,
         theta: normalize_angle(theta),
         acceptance,
-        overlap_cells: agreement.overlap(),
+        overlap_cells: e.agreement.overlap(),
         overlap_m2,
         wall_match,
         matched_wall_m,
+        contradicting_wall_m,
         score,
         valid,
         fit: 0.0,

@@ -69,6 +69,8 @@ pub struct CaseResult {
     pub scale: f64,
     /// What happened.
     pub outcome: Outcome,
+    /// The aligner's verdict (a refusal is `ambiguous` when two distinct transforms passed).
+    pub status: AlignStatus,
     /// Rotation error (degrees) of a merge.
     pub rotation_error_deg: Option<f64>,
     /// Translation error (cells of the coarser view) of a merge.
@@ -98,6 +100,9 @@ pub struct BandSummary {
     pub wrong: usize,
     /// Refusals.
     pub refused: usize,
+    /// Of the refusals, those where two distinct transforms passed verification (a self-similar
+    /// world: the views hold the same walls in two places).
+    pub ambiguous: usize,
     /// Success share (for different places: refusal share).
     pub rate: f64,
     /// Median alignment time (ms).
@@ -107,9 +112,12 @@ pub struct BandSummary {
 /// The overlap bands of the report.
 pub const BANDS: [(f64, f64); 4] = [(0.2, 0.4), (0.4, 0.6), (0.6, 0.8), (0.8, 0.9)];
 
+/// The band of the pairs of different places.
+pub const DIFFERENT: &str = "different places";
+
 fn band_name(overlap: Option<f64>) -> String {
     match overlap {
-        None => "different places".into(),
+        None => DIFFERENT.into(),
         Some(o) => BANDS
             .iter()
             .find(|(lo, hi)| o >= *lo && o < *hi + 1e-9)
@@ -325,6 +333,7 @@ pub fn run_case(case: &Case, options: &AlignOptions) -> CaseResult {
         band: band_name(case.truth.map(|_| case.overlap)),
         scale,
         outcome,
+        status: alignment.status,
         rotation_error_deg: rot,
         translation_error_cells: trans,
         millis,
@@ -333,19 +342,27 @@ pub fn run_case(case: &Case, options: &AlignOptions) -> CaseResult {
 
 /// Per-band counts of `results` (a band per overlap range and scale, and one for different places).
 pub fn summarise(results: &[CaseResult]) -> Vec<BandSummary> {
-    let mut keys: Vec<(String, f64)> = Vec::new();
-    for r in results {
-        if !keys.iter().any(|(b, s)| *b == r.band && *s == r.scale) {
-            keys.push((r.band.clone(), r.scale));
+    grouped(results, |r| format!("{} (scale {})", r.band, r.scale))
+}
+
+/// Per-source counts of the overlapping cases of `results` (pairs of different places apart).
+pub fn summarise_sources(results: &[CaseResult]) -> Vec<BandSummary> {
+    grouped(results, |r| {
+        if r.band == DIFFERENT {
+            DIFFERENT.to_string()
+        } else {
+            r.label.clone()
         }
-    }
-    keys.sort_by(|x, y| x.0.cmp(&y.0).then(x.1.total_cmp(&y.1)));
+    })
+}
+
+fn grouped(results: &[CaseResult], key: impl Fn(&CaseResult) -> String) -> Vec<BandSummary> {
+    let mut keys: Vec<String> = results.iter().map(&key).collect();
+    keys.sort();
+    keys.dedup();
     keys.into_iter()
-        .map(|(band, scale)| {
-            let rs: Vec<&CaseResult> = results
-                .iter()
-                .filter(|r| r.band == band && r.scale == scale)
-                .collect();
+        .map(|k| {
+            let rs: Vec<&CaseResult> = results.iter().filter(|r| key(r) == k).collect();
             let count = |o: Outcome| rs.iter().filter(|r| r.outcome == o).count();
             let mut times: Vec<f64> = rs.iter().map(|r| r.millis).collect();
             times.sort_by(f64::total_cmp);
@@ -354,13 +371,17 @@ pub fn summarise(results: &[CaseResult]) -> Vec<BandSummary> {
                 count(Outcome::WrongMerge),
                 count(Outcome::Refused),
             );
-            let different = band == "different places";
+            let different = rs.iter().all(|r| r.band == DIFFERENT);
             BandSummary {
-                band: format!("{band} (scale {scale})"),
+                band: k,
                 cases: rs.len(),
                 success,
                 wrong,
                 refused,
+                ambiguous: rs
+                    .iter()
+                    .filter(|r| r.outcome == Outcome::Refused && r.status == AlignStatus::Ambiguous)
+                    .count(),
                 rate: if different { refused } else { success } as f64 / rs.len().max(1) as f64,
                 median_ms: times.get(times.len() / 2).copied().unwrap_or(0.0),
             }

@@ -14,3 +14,4 @@ pub mod command;
 pub mod evaluation;
 pub mod multi;
 pub mod temporal;
+pub mod verify;

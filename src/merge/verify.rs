@@ -1,0 +1,267 @@
+//! The evidence for a candidate transform, read off the two maps at the coarser one's cell size.
+//!
+//! Birk & Carpin's acceptance index counts every cell where the maps disagree, so a wall one
+//! cell off — what any resampling or a one-cell SLAM error produces — costs as much as a wall
+//! where the other map saw through. Here walls are compared with a tolerance of one cell (eight
+//! neighbours), in both directions: a wall of B that lands where A saw free space far from any of
+//! A's walls, or a wall of A inside B's free space far from B's walls, contradicts the transform.
+//! A true transform leaves almost no contradiction in either direction; an alias of a symmetric or
+//! repetitive map matches many walls too, but puts some of the other map's walls in the open.
+//! Everything is counted in cells of one size and reported in metres, so that the thresholds
+//! hold across resolutions.
+
+use super::acceptance::Agreement;
+use crate::grid::distance::squared_distance_transform;
+use crate::grid::{CellState, OccupancyGrid};
+use crate::pose::Pose2;
+
+/// Squared distance (cells) within which a wall matches a wall: the eight neighbours.
+const WALL_TOLERANCE_SQ: f32 = 2.0;
+
+/// What one transform does to the two maps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Evidence {
+    /// Birk & Carpin's counts over the cells known in both.
+    pub agreement: Agreement,
+    /// Wall cells of B within a cell of a wall of A.
+    pub b_walls_matched: usize,
+    /// Wall cells of A (under B's cells) within a cell of a wall of B.
+    pub a_walls_matched: usize,
+    /// Wall cells of B on A's free space, no wall of A within a cell.
+    pub b_walls_in_free: usize,
+    /// Wall cells of A under B's free space, no wall of B within a cell.
+    pub a_walls_in_free: usize,
+    /// Cell size the counts are in (m).
+    pub resolution: f64,
+}
+
+impl Evidence {
+    /// Metres of wall the maps share (the mean of both directions).
+    pub fn matched_wall_m(&self) -> f64 {
+        (self.b_walls_matched + self.a_walls_matched) as f64 / 2.0 * self.resolution
+    }
+
+    /// Metres of wall, of either map, standing in the other's free space.
+    pub fn contradicting_wall_m(&self) -> f64 {
+        (self.b_walls_in_free + self.a_walls_in_free) as f64 * self.resolution
+    }
+
+    /// Share of the walls seen by both maps' known space that the other map confirms.
+    pub fn wall_match(&self) -> f64 {
+        let matched = (self.b_walls_matched + self.a_walls_matched) as f64;
+        let all = matched + (self.b_walls_in_free + self.a_walls_in_free) as f64;
+        if all == 0.0 { 0.0 } else { matched / all }
+    }
+
+    /// Area known in both (m²).
+    pub fn overlap_m2(&self) -> f64 {
+        self.agreement.overlap() as f64 * self.resolution * self.resolution
+    }
+}
+
+/// A known cell of B: where it is, what it holds, whether a wall of B is within a cell.
+#[derive(Debug, Clone, Copy)]
+struct KnownCell {
+    col: f64,
+    row: f64,
+    state: CellState,
+    near_wall: bool,
+}
+
+/// The two maps on grids of one cell size, each with its walls' neighbourhoods.
+pub struct Verifier<'a> {
+    a: &'a OccupancyGrid,
+    b: &'a OccupancyGrid,
+    a_states: Vec<CellState>,
+    near_a_wall: Vec<bool>,
+    b_known: Vec<KnownCell>,
+}
+
+impl<'a> Verifier<'a> {
+    /// `a` and `b` at the same cell size, each in its own frame.
+    pub fn new(a: &'a OccupancyGrid, b: &'a OccupancyGrid) -> Self {
+        debug_assert!(
+            (a.geometry().resolution() - b.geometry().resolution()).abs() < 1e-12,
+            "verification compares cells of one size"
+        );
+        let gb = b.geometry();
+        let near_b_wall = near_walls(b);
+        // Only B's known cells are ever compared; most of a saved map is not.
+        let b_known = b
+            .states()
+            .into_iter()
+            .enumerate()
+            .filter(|(_, s)| *s != CellState::Unknown)
+            .map(|(i, state)| {
+                let (col, row) = gb.col_row(i);
+                KnownCell {
+                    col: col as f64,
+                    row: row as f64,
+                    state,
+                    near_wall: near_b_wall[i],
+                }
+            })
+            .collect();
+        Self {
+            a,
+            b,
+            a_states: a.states(),
+            near_a_wall: near_walls(a),
+            b_known,
+        }
+    }
+
+    /// The evidence for `b_in_a`, the pose of B's frame in A's frame.
+    pub fn evidence(&self, b_in_a: &Pose2) -> Evidence {
+        let mut e = Evidence {
+            agreement: Agreement {
+                agree: 0,
+                disagree: 0,
+            },
+            b_walls_matched: 0,
+            a_walls_matched: 0,
+            b_walls_in_free: 0,
+            a_walls_in_free: 0,
+            resolution: self.a.geometry().resolution(),
+        };
+        use CellState::{Free, Occupied, Unknown};
+        let (ga, gb) = (self.a.geometry(), self.b.geometry());
+        // B's cell centre → A's cell coordinates is affine in (col, row).
+        let at =
+            |c: f64, r: f64| ga.to_cell_coords(&(b_in_a * gb.from_cell_coords(c + 0.5, r + 0.5)));
+        let o = at(0.0, 0.0);
+        let (dc, dr) = {
+            let x = at(1.0, 0.0);
+            let y = at(0.0, 1.0);
+            ((x.0 - o.0, x.1 - o.1), (y.0 - o.0, y.1 - o.1))
+        };
+        let (wa, ha) = (ga.width() as f64, ga.height() as f64);
+        for cell in &self.b_known {
+            let x = o.0 + cell.col * dc.0 + cell.row * dr.0;
+            let y = o.1 + cell.col * dc.1 + cell.row * dr.1;
+            if x < 0.0 || y < 0.0 || x >= wa || y >= ha {
+                continue;
+            }
+            let ia = y as usize * ga.width() + x as usize;
+            let (sb, sa) = (cell.state, self.a_states[ia]);
+            match (sb, sa) {
+                (_, Unknown) => continue,
+                _ if sb == sa => e.agreement.agree += 1,
+                _ => e.agreement.disagree += 1,
+            }
+            if sb == Occupied {
+                if self.near_a_wall[ia] {
+                    e.b_walls_matched += 1;
+                } else if sa == Free {
+                    e.b_walls_in_free += 1;
+                }
+            }
+            if sa == Occupied {
+                if cell.near_wall {
+                    e.a_walls_matched += 1;
+                } else if sb == Free {
+                    e.a_walls_in_free += 1;
+                }
+            }
+        }
+        e
+    }
+}
+
+fn near_walls(map: &OccupancyGrid) -> Vec<bool> {
+    let g = map.geometry();
+    let walls: Vec<bool> = map
+        .states()
+        .iter()
+        .map(|s| *s == CellState::Occupied)
+        .collect();
+    squared_distance_transform(g.width(), g.height(), &walls)
+        .into_iter()
+        .map(|d| d <= WALL_TOLERANCE_SQ)
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::GridGeometry;
+    use crate::pose::pose;
+
+    /// A 4 × 3 m room at 0.05 m (walls one cell thick, inside free, outside unknown) with a
+    /// 1 m wall stub from the middle of its left wall: not symmetric under a half turn.
+    fn room() -> OccupancyGrid {
+        let res = 0.05;
+        let (w, h) = (100, 80);
+        let g = GridGeometry::new(res, pose(0.0, 0.0, 0.0), w, h).unwrap();
+        let (x0, y0, x1, y1) = (10, 10, 90, 70);
+        let states: Vec<CellState> = (0..g.len())
+            .map(|i| {
+                let (c, r) = g.col_row(i);
+                let border = (c == x0 || c == x1) && (y0..=y1).contains(&r)
+                    || (r == y0 || r == y1) && (x0..=x1).contains(&c);
+                let stub = r == 40 && (x0..x0 + 20).contains(&c);
+                if border || stub {
+                    CellState::Occupied
+                } else if c > x0 && c < x1 && r > y0 && r < y1 {
+                    CellState::Free
+                } else {
+                    CellState::Unknown
+                }
+            })
+            .collect();
+        OccupancyGrid::from_states(g, &states)
+    }
+
+    #[test]
+    fn the_true_transform_leaves_no_contradiction_and_a_cell_off_still_matches() {
+        let map = room();
+        let v = Verifier::new(&map, &map);
+        let exact = v.evidence(&pose(0.0, 0.0, 0.0));
+        assert_eq!(exact.contradicting_wall_m(), 0.0);
+        assert_eq!(exact.wall_match(), 1.0);
+        // Perimeter 14 m and the 1 m stub, give or take the corners.
+        assert!((exact.matched_wall_m() - 15.0).abs() < 0.3, "{exact:?}");
+        let one_cell = v.evidence(&pose(0.05, 0.0, 0.0));
+        assert_eq!(one_cell.contradicting_wall_m(), 0.0, "{one_cell:?}");
+        // All but the right wall, which lands where A knows nothing.
+        assert_eq!(one_cell.wall_match(), 1.0, "{one_cell:?}");
+        assert!(one_cell.matched_wall_m() > 11.5, "{one_cell:?}");
+        // Three cells off, the walls across the shift stand in the other map's open space.
+        let three_cells = v.evidence(&pose(0.15, 0.0, 0.0));
+        assert!(three_cells.contradicting_wall_m() > 4.0, "{three_cells:?}");
+        assert!(three_cells.wall_match() < 0.8, "{three_cells:?}");
+    }
+
+    #[test]
+    fn a_half_turn_alias_puts_walls_in_the_open_both_ways() {
+        let map = room();
+        let v = Verifier::new(&map, &map);
+        // The half turn about the room's centre (2.5 m, 2.0 m) maps the walls onto the walls
+        // but the stub onto open floor, and the other map's stub into B's open floor.
+        let turned = pose(5.0 + 0.05, 4.0 + 0.05, std::f64::consts::PI);
+        let e = v.evidence(&turned);
+        assert!(e.b_walls_in_free >= 15 && e.a_walls_in_free >= 15, "{e:?}");
+        assert!(e.matched_wall_m() > 13.0, "{e:?}");
+        let truth = v.evidence(&pose(0.0, 0.0, 0.0));
+        assert!(e.matched_wall_m() - 5.0 * e.contradicting_wall_m() < 0.5 * truth.matched_wall_m());
+    }
+
+    #[test]
+    fn the_figures_hold_across_resolutions() {
+        // The same room at twice the cell size (max rule, as the aligner resamples it).
+        let fine = room();
+        let coarse = crate::merge::align::axis_aligned(&fine, 0.1);
+        let at = |a: &OccupancyGrid, b: &OccupancyGrid| {
+            Verifier::new(a, b).evidence(&pose(0.0, 0.0, 0.0))
+        };
+        let (f, c) = (at(&fine, &fine), at(&coarse, &coarse));
+        assert!(
+            (f.matched_wall_m() - c.matched_wall_m()).abs() < 1.0,
+            "{f:?} {c:?}"
+        );
+        assert!(
+            c.wall_match() > 0.99 && c.contradicting_wall_m() == 0.0,
+            "{c:?}"
+        );
+    }
+}
