@@ -32,6 +32,34 @@ pub enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Open a scenario in a window: watch the robots, drive one with the arrow keys or WASD,
+    /// merge, save maps and screenshots (needs a build with `--features viewer` and a display).
+    View {
+        /// Scenario file (TOML), or the name of a built-in scenario.
+        scenario: PathBuf,
+        /// Where "Save maps" and "Screenshot" write.
+        #[arg(long, default_value = "view")]
+        out: PathBuf,
+        /// Seed of every random source (overrides the scenario's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Simulated seconds per wall-clock second.
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// Start playing at once.
+        #[arg(long)]
+        play: bool,
+        /// Save a screenshot to this PNG once `--at` simulated seconds have passed, then close.
+        #[arg(long)]
+        screenshot: Option<PathBuf>,
+        /// Simulated seconds before `--screenshot` (it plays until then).
+        #[arg(long, default_value_t = 0.0)]
+        at: f64,
+        /// Show this map_server map as the global map (in the first robot's frame) until a merge
+        /// replaces it, e.g. one merged offline.
+        #[arg(long)]
+        global: Option<PathBuf>,
+    },
     /// Grid SLAM on a recorded log (an mrmap scan log or a CARMEN log, plain or .gz).
     Slam {
         /// The log.

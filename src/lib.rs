@@ -9,6 +9,7 @@ pub mod error;
 pub mod exchange;
 pub mod grid;
 pub mod io;
+pub mod live;
 pub mod merge;
 pub mod pictures;
 pub mod pose;
@@ -18,6 +19,8 @@ pub mod scenario;
 pub mod score;
 pub mod sim;
 pub mod slam;
+#[cfg(feature = "viewer")]
+pub mod view;
 pub mod world;
 
 pub use error::{Error, Result};

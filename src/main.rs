@@ -73,6 +73,21 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             print_run(&run(scenario, &opts)?, &opts.out);
             Ok(ExitCode::SUCCESS)
         }
+        Some(Command::View {
+            scenario,
+            out,
+            seed,
+            speed,
+            play,
+            screenshot,
+            at,
+            global,
+        }) => {
+            let shot = screenshot.map(|path| (path, at));
+            let scenario = builtin::resolve(&scenario)?;
+            view(scenario, out, seed, speed, play, shot, global)?;
+            Ok(ExitCode::SUCCESS)
+        }
         Some(Command::Slam {
             log,
             out,
@@ -246,6 +261,60 @@ fn print_merge(r: &mrmap::merge::command::MergeReport) {
         r.resolution,
         r.rule
     );
+}
+
+#[cfg(feature = "viewer")]
+fn view(
+    mut scenario: mrmap::scenario::Scenario,
+    out: PathBuf,
+    seed: Option<u64>,
+    speed: f64,
+    play: bool,
+    screenshot: Option<(PathBuf, f64)>,
+    global: Option<PathBuf>,
+) -> anyhow::Result<()> {
+    use mrmap::view::{AutoScreenshot, ViewerOptions};
+    let bad = |m: String| mrmap::Error::bad_input("mrmap view", m);
+    if !(speed.is_finite() && speed > 0.0) {
+        return Err(bad(format!("--speed must be a positive number, not {speed}")).into());
+    }
+    if let Some((_, at)) = &screenshot
+        && !(at.is_finite() && *at >= 0.0)
+    {
+        return Err(bad(format!("--at must be a time in seconds, not {at}")).into());
+    }
+    let global = match global {
+        Some(path) => Some(mrmap::grid::MapServerMap::load(&path)?.to_occupancy()),
+        None => None,
+    };
+    if let Some(seed) = seed {
+        scenario.seed = seed;
+    }
+    let options = ViewerOptions {
+        out,
+        play: play || screenshot.is_some(),
+        speed,
+        auto_screenshot: screenshot.map(|(path, at)| AutoScreenshot { at, path }),
+    };
+    mrmap::view::run(scenario, options, global)?;
+    Ok(())
+}
+
+#[cfg(not(feature = "viewer"))]
+fn view(
+    _: mrmap::scenario::Scenario,
+    _: PathBuf,
+    _: Option<u64>,
+    _: f64,
+    _: bool,
+    _: Option<(PathBuf, f64)>,
+    _: Option<PathBuf>,
+) -> anyhow::Result<()> {
+    Err(mrmap::Error::bad_input(
+        "mrmap view",
+        "this mrmap was built without the viewer: build it with `cargo build --release --features viewer`",
+    )
+    .into())
 }
 
 fn evaluate_merge(

@@ -307,3 +307,21 @@ fn a_closed_stdout_ends_the_program_quietly_instead_of_panicking() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+#[test]
+fn view_checks_its_input_and_without_the_viewer_says_how_to_get_it() {
+    let env = TestEnv::new();
+    let out = env.run(&["view", "nowhere.toml"]);
+    assert_eq!(out.code, 2);
+    assert!(out.stderr.contains("nowhere.toml"), "{}", out.stderr);
+    let out = env.run(&["view", "arena1-two", "--speed", "0"]);
+    assert_eq!(out.code, 2);
+    // With the viewer built in, a valid call would open a window (tests/viewer.rs checks the
+    // no-display case); without it, one line says how to build it.
+    if !cfg!(feature = "viewer") {
+        let out = env.run(&["view", "arena1-two"]);
+        assert_eq!(out.code, 2);
+        assert_eq!(out.stderr.lines().count(), 1, "{}", out.stderr);
+        assert!(out.stderr.contains("--features viewer"), "{}", out.stderr);
+    }
+}

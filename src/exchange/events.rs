@@ -114,6 +114,55 @@ pub enum Event {
 }
 
 impl Event {
+    /// One line for a person watching: what happened, who, when.
+    pub fn summary(&self) -> String {
+        match self {
+            Event::FirstSighting {
+                time,
+                robot,
+                teammate,
+                range_m,
+            } => format!("{time:7.1} s  {robot} sees {teammate} at {range_m:.1} m"),
+            Event::Send {
+                time,
+                from,
+                to,
+                bytes,
+                quality,
+                ..
+            } => format!(
+                "{time:7.1} s  {from} sent {:.0} kB to {to} (link {quality:.2})",
+                *bytes as f64 / 1e3
+            ),
+            Event::Receive { time, from, to, .. } => {
+                format!("{time:7.1} s  {to} received {from}'s maps")
+            }
+            Event::Failure {
+                time,
+                from,
+                to,
+                reason,
+                ..
+            } => format!("{time:7.1} s  {from} could not send to {to}: {reason}"),
+            Event::Merge {
+                time,
+                by,
+                a,
+                b,
+                status,
+                state,
+                acceptance,
+                ..
+            } => format!(
+                "{time:7.1} s  {by} merged {a} + {b}: {status:?}, {state:?}{}",
+                acceptance.map_or(String::new(), |x| format!(", acceptance {x:.3}"))
+            ),
+            Event::Publish { time, by, maps, .. } => {
+                format!("{time:7.1} s  {by} published a map of {}", maps.join(", "))
+            }
+        }
+    }
+
     /// When it happened (s).
     pub fn time(&self) -> f64 {
         match self {

@@ -12,14 +12,15 @@ pub use report::{
 };
 
 use crate::error::{Error, Result};
-use crate::exchange::{Channel, Event, Exchange};
+use crate::exchange::Event;
 use crate::grid::{MapServerMap, OccupancyGrid};
 use crate::io::atomic::{StagedDir, write_file_atomically, write_json};
 use crate::io::scan_log::{self, LogLidar};
 use crate::io::trajectory_csv;
-use crate::pose::{Pose2, position, xy_theta};
+use crate::live::LiveSession;
+use crate::pose::{Pose2, xy_theta};
 use crate::robot::RobotAgent;
-use crate::scenario::{Scenario, builtin};
+use crate::scenario::Scenario;
 use crate::score::score_map;
 use crate::sim::Simulation;
 use record::Recorder;
@@ -54,8 +55,6 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         }
         scenario.duration = Some(d);
     }
-    let world = builtin::load_world(&scenario)?;
-    let mut sim = Simulation::new(&scenario, &world)?;
     let (end, stop_when_scripts_end) = match scenario.duration {
         Some(d) => (d, false),
         None => {
@@ -70,6 +69,8 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         }
     };
     let total_steps = (end / scenario.dt).round().max(1.0) as u64;
+    let mut session = LiveSession::new(scenario)?;
+    let scenario = session.scenario().clone();
 
     let staged = StagedDir::new(&opts.out, "report.json")?;
     let out = |name: &str| -> Result<(PathBuf, BufWriter<std::fs::File>)> {
@@ -107,67 +108,48 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
     let pictures = staged.path("pictures")?;
     std::fs::create_dir_all(&pictures).map_err(|e| Error::output(&pictures, e))?;
 
-    let mut robots: Vec<RobotAgent> = scenario
-        .robots
-        .iter()
-        .enumerate()
-        .map(|(i, r)| RobotAgent::new(i, r))
-        .collect();
-    let mut exchange = Exchange::new(
-        scenario.exchange,
-        names.clone(),
-        scenario.robots.iter().map(|r| r.slam.resolution).collect(),
-    );
     let starts: Vec<Pose2> = scenario.robots.iter().map(|r| r.start).collect();
-    let truth = world.to_map();
+    let truth = session.world().to_map();
     let truth_grid = truth.to_occupancy();
     let mut recorder = Recorder::new(&names, &starts, &truth_grid, pictures.clone());
     // True and odometry poses at each scan, in the robot's map frame (its start pose).
     let mut truth_at_scans: Vec<Vec<Pose2>> = vec![Vec::new(); names.len()];
     let mut odometry_at_scans: Vec<Vec<Pose2>> = vec![Vec::new(); names.len()];
     let mut true_paths: Vec<Vec<Pose2>> = vec![Vec::new(); names.len()];
-    let (mut slam_seconds, mut exchange_seconds) = (0.0, 0.0);
 
     let bar = progress_bar(opts.progress, total_steps);
     let mut scan_counts = vec![0u64; names.len()];
     let started = Instant::now();
-    write_truth_rows(&mut traj, &sim).map_err(io_err(&traj_path))?;
+    write_truth_rows(&mut traj, session.sim()).map_err(io_err(&traj_path))?;
     for step in 0..total_steps {
-        // Scans are taken at the start of a step: the truth they are scored against is this one.
-        let truth_now: Vec<Pose2> = (0..sim.robot_count()).map(|i| sim.truth(i).pose).collect();
-        for reading in sim.step() {
+        let done = session.step();
+        for reading in &done.readings {
             let i = reading.robot;
             scan_counts[i] += 1;
-            scan_log::write_scan(&mut scans, &names, &reading).map_err(io_err(&scan_path))?;
-            truth_at_scans[i].push(starts[i].inverse() * truth_now[i]);
-            true_paths[i].push(truth_now[i]);
+            scan_log::write_scan(&mut scans, &names, reading).map_err(io_err(&scan_path))?;
+            // Scans are taken at the start of a step: the truth they are scored against is that.
+            truth_at_scans[i].push(starts[i].inverse() * done.truth_before[i]);
+            true_paths[i].push(done.truth_before[i]);
             odometry_at_scans[i].push(reading.odometry);
-            let t = Instant::now();
-            robots[i].observe(&reading);
-            slam_seconds += t.elapsed().as_secs_f64();
         }
-        write_truth_rows(&mut traj, &sim).map_err(io_err(&traj_path))?;
-        let t = Instant::now();
-        let positions: Vec<_> = (0..sim.robot_count())
-            .map(|i| position(&sim.truth(i).pose))
-            .collect();
-        let channel = Channel {
-            world: &world,
-            positions: &positions,
-        };
-        let published = exchange.tick(sim.time(), &robots, &channel);
-        exchange_seconds += t.elapsed().as_secs_f64();
-        for p in &published {
-            recorder.record(&exchange.merger_name(p.by), p)?;
+        write_truth_rows(&mut traj, session.sim()).map_err(io_err(&traj_path))?;
+        for p in &done.published {
+            recorder.record(&session.exchange().merger_name(p.by), p)?;
         }
         if step % 64 == 0 {
             bar.set_position(step);
         }
-        if stop_when_scripts_end && sim.scripts_finished() {
+        if stop_when_scripts_end && session.sim().scripts_finished() {
             break;
         }
     }
     let wall_seconds = started.elapsed().as_secs_f64() - recorder.seconds;
+    let (robots, exchange, sim, world) = (
+        session.robots(),
+        session.exchange(),
+        session.sim(),
+        session.world(),
+    );
     bar.finish_and_clear();
     traj.flush().map_err(io_err(&traj_path))?;
     scans.flush().map_err(io_err(&scan_path))?;
@@ -200,17 +182,17 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
     write_pictures(
         &staged,
         &names,
-        &robots,
+        robots,
         &robot_maps,
         &truth_grid,
         &starts,
         &true_paths,
     )?;
-    let merged_maps = global::write_merged_maps(&staged, &exchange, &robots, &names)?;
+    let merged_maps = global::write_merged_maps(&staged, exchange, robots, &names)?;
     let (global, merges) = global::write_global(
         &staged,
-        &exchange,
-        &robots,
+        exchange,
+        robots,
         &robot_maps,
         &merged_maps,
         &recorder,
@@ -252,8 +234,8 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         sim_seconds,
         wall_seconds,
         realtime_factor: sim_seconds / wall_seconds.max(1e-9),
-        slam_seconds,
-        exchange_seconds,
+        slam_seconds: session.slam_seconds,
+        exchange_seconds: session.exchange_seconds,
         evaluation_seconds: recorder.seconds,
         world: WorldReport {
             image: scenario.world.image.display().to_string(),
