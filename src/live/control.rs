@@ -10,7 +10,7 @@ use crate::grid::{MapServerMap, OccupancyGrid};
 use crate::io::atomic::{StagedDir, write_json};
 use crate::merge::command::{finest_resolution, merge_maps};
 use crate::merge::temporal::PairState;
-use crate::merge::{AlignOptions, AlignStatus};
+use crate::merge::{AlignOptions, AlignStatus, Hypothesis};
 use crate::pose::{Pose2, xy_theta};
 use crate::sim::ScanReading;
 use nalgebra::Point2;
@@ -62,6 +62,20 @@ pub struct PairLine {
     pub state: Option<PairState>,
     /// The transform used (pose of b's map frame in a's), if any.
     pub transform: Option<(f64, f64, f64)>,
+    /// The aligner's distinct hypotheses, best first (at most [`HYPOTHESES_SHOWN`]).
+    pub hypotheses: Vec<Hypothesis>,
+}
+
+/// Hypotheses kept per pair for display.
+pub const HYPOTHESES_SHOWN: usize = 3;
+
+fn shown(alignment: &crate::merge::Alignment) -> Vec<Hypothesis> {
+    alignment
+        .hypotheses
+        .iter()
+        .take(HYPOTHESES_SHOWN)
+        .copied()
+        .collect()
 }
 
 /// The global map on show.
@@ -240,6 +254,7 @@ impl Controller {
                     acceptance: pair.alignment.hypotheses.first().map(|h| h.acceptance),
                     state: Some(pair.state),
                     transform: pair.transform.map(|t| xy_theta(&t)),
+                    hypotheses: shown(&pair.alignment),
                 })
                 .collect();
             self.global_version += 1;
@@ -293,6 +308,7 @@ impl Controller {
                 acceptance: al.hypotheses.first().map(|h| h.acceptance),
                 state: None,
                 transform: al.transform().map(|t| xy_theta(&t)),
+                hypotheses: shown(al),
             })
             .collect();
         self.message = format!(

@@ -242,6 +242,25 @@ impl ViewerApp {
                         ui.end_row();
                     }
                 });
+                egui::CollapsingHeader::new("Hypotheses")
+                    .default_open(false)
+                    .show(ui, |ui| {
+                        for p in &g.pairs {
+                            ui.small(format!("{}–{}:", names[p.a], names[p.b]));
+                            for h in &p.hypotheses {
+                                ui.small(format!(
+                                    "  ({:.2} m, {:.2} m, {:.1}°) acceptance {:.3}, shared wall {:.1} m, contradicting {:.1} m{}",
+                                    h.x,
+                                    h.y,
+                                    h.theta.to_degrees(),
+                                    h.acceptance,
+                                    h.matched_wall_m,
+                                    h.contradicting_wall_m,
+                                    if h.valid { ", valid" } else { "" }
+                                ));
+                            }
+                        }
+                    });
             }
         }
         ui.separator();
