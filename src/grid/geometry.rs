@@ -91,6 +91,24 @@ impl GridGeometry {
         )
     }
 
+    /// The grid's four corners in its frame (origin applied): min corner, then along x, along y,
+    /// and the far corner.
+    pub fn corners(&self) -> [Point2<f64>; 4] {
+        let (w, h) = (self.width as f64, self.height as f64);
+        [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)].map(|(c, r)| self.from_cell_coords(c, r))
+    }
+
+    /// The axis-aligned box (min, max) of the grid's corners in its frame.
+    pub fn bounds(&self) -> (Point2<f64>, Point2<f64>) {
+        let mut lo = Point2::new(f64::INFINITY, f64::INFINITY);
+        let mut hi = Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for c in self.corners() {
+            lo = Point2::new(lo.x.min(c.x), lo.y.min(c.y));
+            hi = Point2::new(hi.x.max(c.x), hi.y.max(c.y));
+        }
+        (lo, hi)
+    }
+
     /// Continuous cell coordinates (column, row) of a frame point: cell (c, r) spans [c, c+1) × [r, r+1).
     pub fn to_cell_coords(&self, p: &Point2<f64>) -> (f64, f64) {
         let local = self.origin.inverse_transform_point(p);

@@ -140,14 +140,8 @@ impl Alignment {
 /// A copy of `grid` on an axis-aligned grid of `resolution` in the grid's own frame, covering it
 /// (max rule: a wall one source cell thin survives).
 pub fn axis_aligned(grid: &OccupancyGrid, resolution: f64) -> OccupancyGrid {
-    let g = grid.geometry();
-    let (w, h) = g.extent();
-    let corners =
-        [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)].map(|(x, y)| g.origin() * Point2::new(x, y));
-    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
-    for c in corners {
-        (x0, y0, x1, y1) = (x0.min(c.x), y0.min(c.y), x1.max(c.x), y1.max(c.y));
-    }
+    let (lo, hi) = grid.geometry().bounds();
+    let (x0, y0, x1, y1) = (lo.x, lo.y, hi.x, hi.y);
     let target = GridGeometry::new(
         resolution,
         pose(x0, y0, 0.0),

@@ -25,14 +25,8 @@ pub fn covering_geometry(inputs: &[PlacedGrid], resolution: f64) -> Option<GridG
         Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY),
     );
     for p in inputs {
-        let g = p.grid.geometry();
-        for (c, r) in [
-            (0.0, 0.0),
-            (g.width() as f64, 0.0),
-            (0.0, g.height() as f64),
-            (g.width() as f64, g.height() as f64),
-        ] {
-            let q = p.pose * g.from_cell_coords(c, r);
+        for corner in p.grid.geometry().corners() {
+            let q = p.pose * corner;
             lo = Point2::new(lo.x.min(q.x), lo.y.min(q.y));
             hi = Point2::new(hi.x.max(q.x), hi.y.max(q.y));
         }

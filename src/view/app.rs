@@ -3,7 +3,7 @@
 //! reads the [`Controller`]; everything the user does becomes a [`Command`], applied after the
 //! frame is drawn.
 
-use super::map_view::{MapView, Screen, grid_bounds, paint_grid};
+use super::map_view::{MapView, Screen, paint_grid};
 use super::textures::TextureCache;
 use crate::live::control::{Command, Controller};
 use crate::pictures::ROBOT_COLOURS;
@@ -282,7 +282,7 @@ impl ViewerApp {
         let texture = self.textures.grid(&ctx, "world", 0, truth).id();
         let selected = c.selected();
         self.world_view
-            .show(ui, size, grid_bounds(truth), |painter, screen| {
+            .show(ui, size, truth.geometry().bounds(), |painter, screen| {
                 paint_grid(painter, screen, truth, texture);
                 for i in 0..c.robot_count() {
                     if let Some((origin, ends)) = c.beams(i) {
@@ -344,7 +344,7 @@ impl ViewerApp {
             .map(|p| p.pose * Point2::origin())
             .collect();
         let pose = *robot.slam().pose();
-        let bounds = grid_bounds(&map.cropped(4));
+        let bounds = map.cropped(4).geometry().bounds();
         self.robot_views[i].show(ui, size, bounds, |painter, screen| {
             paint_grid(painter, screen, map, texture);
             let line: Vec<Pos2> = trajectory.iter().map(|p| screen.pos(p)).collect();
@@ -377,7 +377,7 @@ impl ViewerApp {
         );
         let map = &g.map;
         self.global_view
-            .show(ui, size, grid_bounds(map), |painter, screen| {
+            .show(ui, size, map.geometry().bounds(), |painter, screen| {
                 paint_grid(painter, screen, map, texture);
                 caption(painter, screen, &caption_text);
             });

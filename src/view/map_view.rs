@@ -124,21 +124,6 @@ impl MapView {
     }
 }
 
-/// The grid's four corners in its frame's parent (the panel's frame), for fitting.
-pub fn grid_bounds(grid: &OccupancyGrid) -> (Point2<f64>, Point2<f64>) {
-    let g = grid.geometry();
-    let (w, h) = g.extent();
-    let corners =
-        [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)].map(|(x, y)| g.origin() * Point2::new(x, y));
-    let mut lo = Point2::new(f64::MAX, f64::MAX);
-    let mut hi = Point2::new(f64::MIN, f64::MIN);
-    for c in corners {
-        lo = Point2::new(lo.x.min(c.x), lo.y.min(c.y));
-        hi = Point2::new(hi.x.max(c.x), hi.y.max(c.y));
-    }
-    (lo, hi)
-}
-
 /// Paints `texture` (the grid's image, top row first) where the grid lies, its origin pose
 /// included.
 pub fn paint_grid(
@@ -221,7 +206,12 @@ mod tests {
         Harness::builder().with_size([420.0, 320.0]).build_ui_state(
             move |ui, (view, rect): &mut (MapView, Rect)| {
                 *rect = view
-                    .show(ui, Vec2::new(400.0, 300.0), grid_bounds(&grid), |_, _| {})
+                    .show(
+                        ui,
+                        Vec2::new(400.0, 300.0),
+                        grid.geometry().bounds(),
+                        |_, _| {},
+                    )
                     .rect;
             },
             (MapView::default(), Rect::NOTHING),
