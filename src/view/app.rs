@@ -47,6 +47,8 @@ pub struct ViewerApp {
     world_view: MapView,
     global_view: MapView,
     robot_views: Vec<MapView>,
+    /// The map versions the panels were last fitted to (robots', then the global map).
+    fitted_versions: Vec<u64>,
     pending: Vec<Command>,
     notice: String,
     options: ViewerOptions,
@@ -110,6 +112,7 @@ impl ViewerApp {
             world_view: MapView::default(),
             global_view: MapView::default(),
             robot_views: vec![MapView::default(); n],
+            fitted_versions: vec![u64::MAX; n + 1],
             pending: Vec::new(),
             notice: String::new(),
             options,
@@ -281,8 +284,11 @@ impl ViewerApp {
         let truth = c.truth_map();
         let texture = self.textures.grid(&ctx, "world", 0, truth).id();
         let selected = c.selected();
-        self.world_view
-            .show(ui, size, truth.geometry().bounds(), |painter, screen| {
+        self.world_view.show(
+            ui,
+            size,
+            || truth.geometry().bounds(),
+            |painter, screen| {
                 paint_grid(painter, screen, truth, texture);
                 for i in 0..c.robot_count() {
                     if let Some((origin, ends)) = c.beams(i) {
@@ -315,7 +321,8 @@ impl ViewerApp {
                     screen,
                     "world: filled = true pose, ring = SLAM estimate",
                 );
-            });
+            },
+        );
     }
 
     fn robot_panel(&mut self, ui: &mut egui::Ui, i: usize, size: Vec2) {
@@ -344,8 +351,12 @@ impl ViewerApp {
             .map(|p| p.pose * Point2::origin())
             .collect();
         let pose = *robot.slam().pose();
-        let bounds = map.cropped(4).geometry().bounds();
-        self.robot_views[i].show(ui, size, bounds, |painter, screen| {
+        // The known part, not the preallocated grid, is what a first look should frame.
+        let known = || {
+            map.sub_geometry(map.known_bounds(4).unwrap_or((0, 0, 0, 0)))
+                .bounds()
+        };
+        self.robot_views[i].show(ui, size, known, |painter, screen| {
             paint_grid(painter, screen, map, texture);
             let line: Vec<Pos2> = trajectory.iter().map(|p| screen.pos(p)).collect();
             painter.add(egui::Shape::line(line, Stroke::new(1.5, colour(i))));
@@ -369,6 +380,11 @@ impl ViewerApp {
             return;
         };
         let texture = self.textures.grid(&ctx, "global", g.version, &g.map).id();
+        let n = self.robot_views.len();
+        if self.global_view.untouched() && self.fitted_versions[n] != g.version {
+            self.global_view.refit();
+            self.fitted_versions[n] = g.version;
+        }
         let caption_text = format!(
             "global map ({} × {} at {} m)",
             g.map.geometry().width(),
@@ -376,11 +392,15 @@ impl ViewerApp {
             g.map.geometry().resolution()
         );
         let map = &g.map;
-        self.global_view
-            .show(ui, size, map.geometry().bounds(), |painter, screen| {
+        self.global_view.show(
+            ui,
+            size,
+            || map.geometry().bounds(),
+            |painter, screen| {
                 paint_grid(painter, screen, map, texture);
                 caption(painter, screen, &caption_text);
-            });
+            },
+        );
     }
 
     /// The keys held for the selected robot, as a drive command (every frame: releasing them

@@ -13,6 +13,7 @@ pub struct MapView {
     /// Screen points per metre.
     pub scale: f64,
     fitted: bool,
+    touched: bool,
 }
 
 impl Default for MapView {
@@ -21,6 +22,7 @@ impl Default for MapView {
             centre: [0.0, 0.0],
             scale: 50.0,
             fitted: false,
+            touched: false,
         }
     }
 }
@@ -60,17 +62,24 @@ impl MapView {
         self.fitted = false;
     }
 
-    /// A panel of `size` showing the box `lo`–`hi` when first shown; `draw` paints in it.
+    /// Whether the user has not panned or zoomed yet (then a growing map may be refitted).
+    pub fn untouched(&self) -> bool {
+        !self.touched
+    }
+
+    /// A panel of `size`; `fit` gives the box (min, max) to show when first shown or refitted
+    /// (called only then); `draw` paints in it.
     pub fn show(
         &mut self,
         ui: &mut egui::Ui,
         size: Vec2,
-        (lo, hi): (Point2<f64>, Point2<f64>),
+        fit: impl FnOnce() -> (Point2<f64>, Point2<f64>),
         draw: impl FnOnce(&Painter, &Screen),
     ) -> egui::Response {
         let (response, painter) = ui.allocate_painter(size, Sense::click_and_drag());
         let rect = response.rect;
         if !self.fitted || response.double_clicked() {
+            let (lo, hi) = fit();
             let span =
                 ((hi.x - lo.x) / rect.width() as f64).max((hi.y - lo.y) / rect.height() as f64);
             self.scale = 0.95 / span.max(1e-9);
@@ -78,6 +87,7 @@ impl MapView {
             self.fitted = true;
         }
         if response.dragged() {
+            self.touched = true;
             let d = response.drag_delta();
             self.centre[0] -= d.x as f64 / self.scale;
             self.centre[1] += d.y as f64 / self.scale;
@@ -95,6 +105,7 @@ impl MapView {
                 && let Some(at) = pointer
             {
                 // Zoom about the pointer: the point under it stays under it.
+                self.touched = true;
                 let before = self.frame_point(rect, at);
                 self.scale = (self.scale * factor).clamp(0.5, 5000.0);
                 let after = self.frame_point(rect, at);
@@ -209,7 +220,7 @@ mod tests {
                     .show(
                         ui,
                         Vec2::new(400.0, 300.0),
-                        grid.geometry().bounds(),
+                        || grid.geometry().bounds(),
                         |_, _| {},
                     )
                     .rect;
