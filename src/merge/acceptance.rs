@@ -3,7 +3,7 @@
 //! first's frame, ω = agree / (agree + disagree). With the size of that overlap it is what decides
 //! whether a candidate transform is a merge or a false positive.
 
-use crate::grid::{CellState, OccupancyGrid};
+use crate::grid::{CellState, GridGeometry, OccupancyGrid};
 use crate::pose::Pose2;
 
 /// How two placed maps agree.
@@ -47,32 +47,58 @@ pub fn agreement(a: &OccupancyGrid, b: &OccupancyGrid, b_in_a: &Pose2) -> Agreem
     result
 }
 
+/// Where the centres of `b`'s cells land among `a`'s cells under `b_in_a` (the pose of `b`'s frame
+/// in `a`'s frame). The map is affine in (column, row): evaluated once, then stepped, never a pose
+/// product per cell.
+#[derive(Debug, Clone, Copy)]
+pub struct CellMap {
+    origin: (f64, f64),
+    along_col: (f64, f64),
+    along_row: (f64, f64),
+    a_width: usize,
+    a_size: (f64, f64),
+}
+
+impl CellMap {
+    /// The map from `b`'s cells to `a`'s.
+    pub fn new(a: &GridGeometry, b: &GridGeometry, b_in_a: &Pose2) -> Self {
+        let at =
+            |c: f64, r: f64| a.to_cell_coords(&(b_in_a * b.from_cell_coords(c + 0.5, r + 0.5)));
+        let o = at(0.0, 0.0);
+        let (x, y) = (at(1.0, 0.0), at(0.0, 1.0));
+        Self {
+            origin: o,
+            along_col: (x.0 - o.0, x.1 - o.1),
+            along_row: (y.0 - o.0, y.1 - o.1),
+            a_width: a.width(),
+            a_size: (a.width() as f64, a.height() as f64),
+        }
+    }
+
+    /// The index in `a` of the cell under the centre of `b`'s cell (col, row), if inside `a`.
+    pub fn index(&self, col: f64, row: f64) -> Option<usize> {
+        let x = self.origin.0 + row * self.along_row.0 + col * self.along_col.0;
+        let y = self.origin.1 + row * self.along_row.1 + col * self.along_col.1;
+        (x >= 0.0 && y >= 0.0 && x < self.a_size.0 && y < self.a_size.1)
+            .then(|| y as usize * self.a_width + x as usize)
+    }
+}
+
 /// Calls `visit(index in b, index in a)` for every cell of `b` whose centre, placed in `a`'s frame
-/// by `b_in_a`, falls inside `a`. (The map from `b`'s cell indices to `a`'s cell coordinates is
-/// affine: it is stepped, not recomputed per cell.)
+/// by `b_in_a`, falls inside `a`.
 pub fn for_each_overlap(
     a: &OccupancyGrid,
     b: &OccupancyGrid,
     b_in_a: &Pose2,
     mut visit: impl FnMut(usize, usize),
 ) {
-    let (ga, gb) = (a.geometry(), b.geometry());
-    let at = |c: f64, r: f64| ga.to_cell_coords(&(b_in_a * gb.from_cell_coords(c + 0.5, r + 0.5)));
-    let o = at(0.0, 0.0);
-    let (dc, dr) = {
-        let x = at(1.0, 0.0);
-        let y = at(0.0, 1.0);
-        ((x.0 - o.0, x.1 - o.1), (y.0 - o.0, y.1 - o.1))
-    };
-    let (wa, ha) = (ga.width() as f64, ga.height() as f64);
+    let gb = b.geometry();
+    let map = CellMap::new(a.geometry(), gb, b_in_a);
     for row in 0..gb.height() {
-        let (rx, ry) = (o.0 + row as f64 * dr.0, o.1 + row as f64 * dr.1);
         for col in 0..gb.width() {
-            let (x, y) = (rx + col as f64 * dc.0, ry + col as f64 * dc.1);
-            if x < 0.0 || y < 0.0 || x >= wa || y >= ha {
-                continue;
+            if let Some(ia) = map.index(col as f64, row as f64) {
+                visit(gb.index(col, row), ia);
             }
-            visit(gb.index(col, row), ga.index(x as usize, y as usize));
         }
     }
 }

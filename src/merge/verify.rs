@@ -10,7 +10,7 @@
 //! Everything is counted in cells of one size and reported in metres, so that the thresholds
 //! hold across resolutions.
 
-use super::acceptance::Agreement;
+use super::acceptance::{Agreement, CellMap};
 use crate::grid::distance::squared_distance_transform;
 use crate::grid::{CellState, OccupancyGrid};
 use crate::pose::Pose2;
@@ -125,24 +125,11 @@ impl<'a> Verifier<'a> {
             resolution: self.a.geometry().resolution(),
         };
         use CellState::{Free, Occupied, Unknown};
-        let (ga, gb) = (self.a.geometry(), self.b.geometry());
-        // B's cell centre → A's cell coordinates is affine in (col, row).
-        let at =
-            |c: f64, r: f64| ga.to_cell_coords(&(b_in_a * gb.from_cell_coords(c + 0.5, r + 0.5)));
-        let o = at(0.0, 0.0);
-        let (dc, dr) = {
-            let x = at(1.0, 0.0);
-            let y = at(0.0, 1.0);
-            ((x.0 - o.0, x.1 - o.1), (y.0 - o.0, y.1 - o.1))
-        };
-        let (wa, ha) = (ga.width() as f64, ga.height() as f64);
+        let map = CellMap::new(self.a.geometry(), self.b.geometry(), b_in_a);
         for cell in &self.b_known {
-            let x = o.0 + cell.col * dc.0 + cell.row * dr.0;
-            let y = o.1 + cell.col * dc.1 + cell.row * dr.1;
-            if x < 0.0 || y < 0.0 || x >= wa || y >= ha {
+            let Some(ia) = map.index(cell.col, cell.row) else {
                 continue;
-            }
-            let ia = y as usize * ga.width() + x as usize;
+            };
             let (sb, sa) = (cell.state, self.a_states[ia]);
             match (sb, sa) {
                 (_, Unknown) => continue,
