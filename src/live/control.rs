@@ -10,7 +10,7 @@ use crate::grid::{MapServerMap, OccupancyGrid};
 use crate::io::atomic::{StagedDir, write_json};
 use crate::merge::command::{finest_resolution, merge_maps};
 use crate::merge::temporal::PairState;
-use crate::merge::{AlignOptions, AlignStatus, Hypothesis};
+use crate::merge::{AlignOptions, AlignStatus, Alignment, Hypothesis};
 use crate::pose::{Pose2, xy_theta};
 use crate::sim::ScanReading;
 use nalgebra::Point2;
@@ -69,13 +69,29 @@ pub struct PairLine {
 /// Hypotheses kept per pair for display.
 pub const HYPOTHESES_SHOWN: usize = 3;
 
-fn shown(alignment: &crate::merge::Alignment) -> Vec<Hypothesis> {
-    alignment
-        .hypotheses
-        .iter()
-        .take(HYPOTHESES_SHOWN)
-        .copied()
-        .collect()
+impl PairLine {
+    /// The line of robots `a` and `b` aligned by `alignment`, with the transform in use.
+    fn new(
+        (a, b): (usize, usize),
+        alignment: &Alignment,
+        state: Option<PairState>,
+        transform: Option<Pose2>,
+    ) -> Self {
+        Self {
+            a,
+            b,
+            status: alignment.status,
+            acceptance: alignment.hypotheses.first().map(|h| h.acceptance),
+            state,
+            transform: transform.map(|t| xy_theta(&t)),
+            hypotheses: alignment
+                .hypotheses
+                .iter()
+                .take(HYPOTHESES_SHOWN)
+                .copied()
+                .collect(),
+        }
+    }
 }
 
 /// The global map on show.
@@ -153,7 +169,7 @@ impl Controller {
         }
     }
 
-    /// Applies one command; the UI shows the returned message, if any.
+    /// Applies one command; an error (a bad speed, a failed merge or save) is for the UI to show.
     pub fn apply(&mut self, command: Command) -> Result<()> {
         match command {
             Command::Play => self.playing = true,
@@ -247,14 +263,13 @@ impl Controller {
                 .round
                 .pairs
                 .iter()
-                .map(|pair| PairLine {
-                    a: pair.a,
-                    b: pair.b,
-                    status: pair.alignment.status,
-                    acceptance: pair.alignment.hypotheses.first().map(|h| h.acceptance),
-                    state: Some(pair.state),
-                    transform: pair.transform.map(|t| xy_theta(&t)),
-                    hypotheses: shown(&pair.alignment),
+                .map(|pair| {
+                    PairLine::new(
+                        (pair.a, pair.b),
+                        &pair.alignment,
+                        Some(pair.state),
+                        pair.transform,
+                    )
                 })
                 .collect();
             self.global_version += 1;
@@ -301,14 +316,8 @@ impl Controller {
         let pairs = outcome
             .alignments
             .iter()
-            .map(|((a, b), al, _)| PairLine {
-                a: held[*a].0,
-                b: held[*b].0,
-                status: al.status,
-                acceptance: al.hypotheses.first().map(|h| h.acceptance),
-                state: None,
-                transform: al.transform().map(|t| xy_theta(&t)),
-                hypotheses: shown(al),
+            .map(|((a, b), al, _)| {
+                PairLine::new((held[*a].0, held[*b].0), al, None, al.transform())
             })
             .collect();
         self.message = format!(

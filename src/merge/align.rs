@@ -35,7 +35,7 @@ use serde::Serialize;
 pub struct AlignOptions {
     /// Cell size of the global search (m); default max(0.1, 2.5 × the coarser input's).
     pub coarse_resolution: Option<f64>,
-    /// Rotation peaks taken from the Hough spectra (each also tried turned by π). Default 4.
+    /// Rotation peaks taken from the Hough spectra (each also tried turned by π). Default 3.
     pub rotation_peaks: usize,
     /// Local maxima kept per rotation. Default 8.
     pub hypotheses_per_rotation: usize,
@@ -206,15 +206,12 @@ const GLOBAL_SEARCH_POINTS: usize = 100;
 const LOCAL_SEARCH_POINTS: usize = 300;
 /// Levels of the coarse field's pyramid at most (blocks of 2^8 cells: 25 m at 0.1 m).
 const MAX_DEPTH: usize = 8;
-/// How many metres of matched wall a metre of contradicting wall cancels in a hypothesis' score:
-/// an alias of a symmetric map matches most walls too, but not all.
-const CONTRADICTION_WEIGHT: f64 = 5.0;
 /// How far around a hint or a known transform the search looks (m, rad).
 const NEAR_WINDOW_M: f64 = 1.0;
 const NEAR_WINDOW_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
 /// Kernel width (σ, in cells of the coarser input) of the last refinement, on the finer input's
-/// cells: narrower than the search's, for sub-cell precision once in the basin (the harness:
-/// rotation errors above 1° on twice-coarser maps went from 6 cases in 224 to 2 against 1.5).
+/// cells: narrower than the search's, for sub-cell precision once in the basin (the harness,
+/// seed 1, 224 cases, against 1.5: 123 successes instead of 118, 4 wrong merges instead of 6).
 const NATIVE_SIGMA: f64 = 0.7;
 /// Coarse candidates ranked by their two-way evidence, per candidate refined.
 const PREFILTERED: usize = 4;
@@ -291,10 +288,10 @@ fn align_searching(
     field_coarse.penalise_free(&a_coarse, FREE_PENALTY);
     field_coarse.freeze();
     let field_fine = LikelihoodField::of_map(&a_fine, 1.5, 3);
-    let stride_fine = pb_fine.len().div_ceil(LOCAL_SEARCH_POINTS);
-    let pb_fine_search: Vec<Point2<f64>> = pb_fine.iter().step_by(stride_fine).copied().collect();
+    let pb_fine_search = evenly(&pb_fine, LOCAL_SEARCH_POINTS);
     // The last refinement runs on the finer input's cells (the same kernel width in metres), with
-    // every wall cell of B: the coarser map's cells quantise, but their mean does not.
+    // B's wall cells at its own size (an even subset of at most NATIVE_POINTS): the coarser map's
+    // cells quantise, but their mean does not.
     let finest = a.geometry().resolution().min(b.geometry().resolution());
     let (field_native, pb_native) = {
         let field =
@@ -356,14 +353,7 @@ fn align_searching(
         min_score: 0.0,
     });
     // The global search's cost grows with the points; an even subset keeps its shape.
-    let stride = pb_coarse.len().div_ceil(GLOBAL_SEARCH_POINTS);
-    let search_c = centred_points(
-        &pb_coarse
-            .iter()
-            .step_by(stride)
-            .copied()
-            .collect::<Vec<_>>(),
-    );
+    let search_c = centred_points(&evenly(&pb_coarse, GLOBAL_SEARCH_POINTS));
     // Candidates are poses of B's centre frame in A's frame.
     let mut coarse_hits = Vec::new();
     for &phi in &rotations {
@@ -400,9 +390,10 @@ fn align_searching(
     let mut ranked: Vec<(f64, _)> = coarse_hits
         .into_iter()
         .map(|hit| {
-            let e = coarse_verifier.evidence(&(hit.pose * from_centre));
-            let s = e.matched_wall_m() - CONTRADICTION_WEIGHT * e.contradicting_wall_m();
-            (s, hit)
+            let net = coarse_verifier
+                .evidence(&(hit.pose * from_centre))
+                .net_wall_m();
+            (net, hit)
         })
         .collect();
     ranked.sort_by(|x, y| y.0.total_cmp(&x.0));
@@ -432,8 +423,8 @@ fn align_searching(
             .map_or(start, |m| m.pose);
         let basin_c = refiner.refine(&field_fine, &fine_search_c, &lattice);
         let mut h = verify(&verifier, &(basin_c * from_centre), options);
-        // The precise pass, on every wall cell, only for candidates the evidence does not
-        // already rule out (most aliases score nothing).
+        // The precise pass, on B's own cells, only for candidates the evidence does not already
+        // rule out (most aliases score nothing).
         let refined_c = if h.score > 0.0 {
             let r = refiner.refine(&field_native, &native_c, &basin_c);
             h = verify(&verifier, &(r * from_centre), options);
@@ -496,7 +487,7 @@ fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hyp
     let acceptance = e.agreement.acceptance();
     let wall_match = e.wall_match();
     let overlap_m2 = e.overlap_m2();
-    let score = (matched_wall_m - CONTRADICTION_WEIGHT * contradicting_wall_m).max(0.0);
+    let score = e.net_wall_m().max(0.0);
     let valid = acceptance >= options.min_acceptance
         && wall_match >= options.min_wall_match
         && overlap_m2 >= options.min_overlap_m2

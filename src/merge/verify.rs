@@ -15,6 +15,10 @@ use crate::grid::distance::squared_distance_transform;
 use crate::grid::{CellState, OccupancyGrid};
 use crate::pose::Pose2;
 
+/// How many metres of matched wall a metre of contradicting wall cancels: an alias of a symmetric
+/// map matches most walls too, but not all.
+pub const CONTRADICTION_WEIGHT: f64 = 5.0;
+
 /// Squared distance (cells) within which a wall matches a wall: the eight neighbours.
 const WALL_TOLERANCE_SQ: f32 = 2.0;
 
@@ -44,6 +48,12 @@ impl Evidence {
     /// Metres of wall, of either map, standing in the other's free space.
     pub fn contradicting_wall_m(&self) -> f64 {
         (self.b_walls_in_free + self.a_walls_in_free) as f64 * self.resolution
+    }
+
+    /// Metres of shared wall less [`CONTRADICTION_WEIGHT`] times the metres of contradicting
+    /// wall (negative when contradictions dominate).
+    pub fn net_wall_m(&self) -> f64 {
+        self.matched_wall_m() - CONTRADICTION_WEIGHT * self.contradicting_wall_m()
     }
 
     /// Share of the walls seen by both maps' known space that the other map confirms.

@@ -61,7 +61,7 @@ pub struct ViewerApp {
 /// Wall-clock time between the starts of successive frames (what a user sees as smoothness,
 /// rendering and presentation included), over the last [`FrameClock::KEPT`] frames.
 #[derive(Debug, Default)]
-pub struct FrameClock {
+struct FrameClock {
     last: Option<std::time::Instant>,
     intervals_ms: std::collections::VecDeque<f64>,
 }
@@ -82,7 +82,7 @@ impl FrameClock {
     }
 
     /// Median and largest interval (ms) of the frames kept, once there are some.
-    pub fn summary(&self) -> Option<(f64, f64)> {
+    fn summary(&self) -> Option<(f64, f64)> {
         let mut v: Vec<f64> = self.intervals_ms.iter().copied().collect();
         if v.is_empty() {
             return None;
@@ -126,11 +126,6 @@ impl ViewerApp {
     /// The model (for tests and for whoever embeds the viewer).
     pub fn controller(&self) -> &Controller {
         &self.controller
-    }
-
-    /// Frame intervals while the window repaints continuously.
-    pub fn frames(&self) -> &FrameClock {
-        &self.frames
     }
 
     /// The texture cache (its upload count shows whether textures are re-sent).
