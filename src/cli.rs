@@ -120,6 +120,10 @@ pub enum Command {
         /// Write every case and the summary as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// A second distinct valid transform scoring at least this share of the best makes a pair
+        /// ambiguous (not merged); lower is more cautious in repetitive buildings. In (0, 1].
+        #[arg(long, default_value_t = mrmap::merge::AlignOptions::default().ambiguity_ratio)]
+        ambiguity_ratio: f64,
     },
     /// Align and merge map_server maps (YAML + PGM/PNG) into one, in the first map's frame.
     Merge {
@@ -145,6 +149,10 @@ pub enum Command {
         /// rendezvous; it seeds the search and is verified like any candidate. Repeatable.
         #[arg(long, allow_hyphen_values = true)]
         hint: Vec<String>,
+        /// A second distinct valid transform scoring at least this share of the best makes a pair
+        /// ambiguous (not merged); lower is more cautious in repetitive buildings. In (0, 1].
+        #[arg(long, default_value_t = mrmap::merge::AlignOptions::default().ambiguity_ratio)]
+        ambiguity_ratio: f64,
     },
 }
 

@@ -135,6 +135,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             rule,
             max_cells,
             hint,
+            ambiguity_ratio,
         }) => {
             use mrmap::merge::FusionRule;
             use mrmap::merge::command::{MergeOptions, merge_files};
@@ -147,7 +148,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                     cli::Rule::Logodds => FusionRule::LogOdds,
                 },
                 max_cells,
-                align: mrmap::merge::AlignOptions::default(),
+                align: mrmap::merge::command::align_options(ambiguity_ratio)?,
                 hints: hint
                     .iter()
                     .map(|h| mrmap::merge::command::parse_hint(h))
@@ -186,8 +187,10 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             seed,
             data,
             json,
+            ambiguity_ratio,
         }) => {
-            evaluate_merge(per_band, different, seed, data, json)?;
+            let options = mrmap::merge::command::align_options(ambiguity_ratio)?;
+            evaluate_merge(per_band, different, seed, data, json, &options)?;
             Ok(ExitCode::SUCCESS)
         }
     }
@@ -323,8 +326,8 @@ fn evaluate_merge(
     seed: u64,
     data: Option<PathBuf>,
     json: Option<PathBuf>,
+    options: &mrmap::merge::AlignOptions,
 ) -> anyhow::Result<()> {
-    use mrmap::merge::AlignOptions;
     use mrmap::merge::evaluation::{
         cases, run_case, standard_sources, summarise, summarise_sources,
     };
@@ -342,12 +345,11 @@ fn evaluate_merge(
     eprintln!("sources: {}", names.join(", "));
     let all = cases(&sources, per_band, different, seed);
     let bar = indicatif::ProgressBar::new(all.len() as u64);
-    let options = AlignOptions::default();
     let results: Vec<_> = all
         .iter()
         .map(|c| {
             bar.inc(1);
-            run_case(c, &options)
+            run_case(c, options)
         })
         .collect();
     bar.finish_and_clear();
@@ -355,12 +357,21 @@ fn evaluate_merge(
     let by_source = summarise_sources(&results);
     for (title, table) in [("band", &summary), ("source", &by_source)] {
         println!(
-            "{:<28} {:>5} {:>7} {:>5} {:>7} {:>9} {:>7} {:>9}",
-            title, "cases", "success", "wrong", "refused", "ambiguous", "rate", "median ms"
+            "{:<28} {:>5} {:>7} {:>5} {:>7} {:>9} {:>7} {:>7} {:>7} {:>9}",
+            title,
+            "cases",
+            "success",
+            "wrong",
+            "refused",
+            "ambiguous",
+            "rate",
+            "indist.",
+            "rate*",
+            "median ms"
         );
         for s in table {
             println!(
-                "{:<28} {:>5} {:>7} {:>5} {:>7} {:>9} {:>6.1}% {:>9.1}",
+                "{:<28} {:>5} {:>7} {:>5} {:>7} {:>9} {:>6.1}% {:>7} {:>6.1}% {:>9.1}",
                 s.band,
                 s.cases,
                 s.success,
@@ -368,6 +379,8 @@ fn evaluate_merge(
                 s.refused,
                 s.ambiguous,
                 100.0 * s.rate,
+                s.indistinguishable,
+                100.0 * s.rate_distinguishable,
                 s.median_ms
             );
         }
@@ -377,7 +390,19 @@ fn evaluate_merge(
         .iter()
         .filter(|r| r.outcome == mrmap::merge::evaluation::Outcome::WrongMerge)
         .count();
-    println!("{} cases, {wrong} wrong merges", results.len());
+    let excusable = results
+        .iter()
+        .filter(|r| {
+            r.outcome == mrmap::merge::evaluation::Outcome::WrongMerge && r.indistinguishable
+        })
+        .count();
+    println!(
+        "{} cases, {wrong} wrong merges ({excusable} of them onto a transform that fits the maps at least as well as the answer)",
+        results.len()
+    );
+    println!(
+        "indist.: another transform fits the two maps at least as well as the answer; rate*: success share of the other cases"
+    );
     if let Some(path) = json {
         mrmap::io::atomic::write_json(
             &path,

@@ -288,30 +288,21 @@ fn bad_inputs_name_the_file_exit_2_and_write_nothing() {
         assert!(r.stderr.contains(expected), "{file}: {}", r.stderr);
         assert!(!env.path().join("o").exists(), "{file}: output written");
     }
-    let r = env.run(&[
-        "merge",
-        &good,
-        &good,
-        "--out",
-        "o/m.yaml",
-        "--max-cells",
-        "100",
-    ]);
-    assert_eq!(r.code, 2);
-    assert!(r.stderr.contains("over the limit"), "{}", r.stderr);
     let r = env.run(&["merge", &good, "--out", "o/m.yaml"]);
     assert_eq!(r.code, 2, "one map is not a merge: {}", r.stderr);
-    let r = env.run(&[
-        "merge",
-        &good,
-        &good,
-        "--out",
-        "o/m.yaml",
-        "--resolution",
-        "0.00001",
-    ]);
-    assert_eq!(r.code, 2, "{}", r.stderr);
-    assert!(r.stderr.contains("coarser"), "{}", r.stderr);
+    let bad_flags = [
+        ("--max-cells", "100", "over the limit"),
+        ("--resolution", "0.00001", "coarser"),
+        ("--ambiguity-ratio", "nan", "--ambiguity-ratio"),
+        ("--ambiguity-ratio", "0", "--ambiguity-ratio"),
+        ("--ambiguity-ratio", "1.5", "--ambiguity-ratio"),
+        ("--ambiguity-ratio", "inf", "--ambiguity-ratio"),
+    ];
+    for (flag, value, expected) in bad_flags {
+        let r = env.run(&["merge", &good, &good, "--out", "o/m.yaml", flag, value]);
+        assert_eq!(r.code, 2, "{flag} {value}: {}", r.stderr);
+        assert!(r.stderr.contains(expected), "{flag} {value}: {}", r.stderr);
+    }
     assert!(!env.path().join("o").exists());
 }
 
@@ -353,6 +344,93 @@ fn the_harness_refuses_every_pair_of_different_places_and_merges_most_overlappin
         "{ok} of {} at ≥ 60 % overlap",
         wide.len()
     );
+}
+
+#[test]
+fn a_real_slam_map_seen_at_twice_its_cells_aligns_across_a_small_overlap() {
+    // Willow Garage's map (gmapping, 0.1 m): views of 20 × 20 m overlapping by 20–40 %, the
+    // second at 0.2 m. The global search's cells must stay fine enough to resolve doors.
+    use mrmap::merge::evaluation::{Outcome, overlapping_case, run_case, standard_sources};
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/maps");
+    let Some(willow) = standard_sources(data.is_dir().then_some(data.as_path()))
+        .into_iter()
+        .find(|s| s.name == "willow")
+    else {
+        eprintln!("shared data missing: skipped");
+        return;
+    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(77);
+    let results: Vec<_> = (0..12)
+        .filter_map(|_| overlapping_case(&willow, (0.2, 0.4), 2.0, &mut rng))
+        .map(|c| run_case(&c, &AlignOptions::default()))
+        .collect();
+    assert_eq!(results.len(), 12);
+    let count = |o: Outcome| results.iter().filter(|r| r.outcome == o).count();
+    assert_eq!(count(Outcome::WrongMerge), 0, "{results:#?}");
+    // The harness measured 20 of 25 such pairs (seeds 9–12); with 0.5 m search cells, 2.
+    assert!(
+        count(Outcome::Success) >= 7,
+        "{} of 12 merged within 1° and 3 cells",
+        count(Outcome::Success)
+    );
+}
+
+/// A row of identical square rooms joined by a corridor (walls occupied, the rest free).
+fn identical_rooms(rooms: usize) -> OccupancyGrid {
+    use mrmap::grid::{CellState, GridGeometry};
+    let res = 0.05;
+    let (w, h) = (rooms * 80 + 1, 121);
+    let g = GridGeometry::new(res, pose(0.0, 0.0, 0.0), w, h).unwrap();
+    let states: Vec<CellState> = (0..g.len())
+        .map(|i| {
+            let (c, r) = g.col_row(i);
+            let outer = c == 0 || c == w - 1 || r == 0 || r == h - 1;
+            // Room walls below the corridor (rows 0–80), each with a door at its middle.
+            let partition = c % 80 == 0 && r <= 80;
+            let corridor_wall = r == 80 && !(35..45).contains(&(c % 80));
+            if outer || partition || corridor_wall {
+                CellState::Occupied
+            } else {
+                CellState::Free
+            }
+        })
+        .collect();
+    visible_walls(&OccupancyGrid::from_states(g, &states))
+}
+
+#[test]
+fn the_harness_tells_an_answer_no_map_can_prefer_from_one_the_aligner_missed() {
+    use mrmap::merge::evaluation::{Case, CaseResult, Outcome, run_case};
+    let judge = |a, b, truth| -> CaseResult {
+        let case = Case {
+            a,
+            b,
+            truth: Some(truth),
+            overlap: 0.5,
+            label: "test".into(),
+        };
+        run_case(&case, &AlignOptions::default())
+    };
+    let world = identical_rooms(5);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    // A sees three rooms and the corridor; B one room and its stretch of corridor, turned.
+    let fa = pose(4.0, 0.0, 0.0);
+    let fb = pose(8.0, 0.0, 0.0) * pose(0.0, 0.0, -0.6);
+    let a = cut_view(&world, &fa, (12.1, 6.1), 0.05, &mut rng);
+    let b = cut_view(&world, &fb, (4.1, 6.1), 0.05, &mut rng);
+    let r = judge(a, b, fa.inverse() * fb);
+    assert!(r.indistinguishable, "{r:#?}");
+    assert_ne!(r.status, AlignStatus::Aligned, "{r:#?}");
+    // A distinctive pair is not.
+    let Some(cave) = cave() else {
+        return;
+    };
+    let fa = pose(2.0, 2.0, 0.3);
+    let fb = pose(7.0, 8.0, 1.0) * pose(-4.0, -4.0, 0.0);
+    let (a, b, truth) = pair(&cave, fa, fb, (8.0, 8.0), 0.05, 0.05, 3);
+    let r = judge(a, b, truth);
+    assert!(!r.indistinguishable, "{r:#?}");
+    assert_eq!(r.outcome, Outcome::Success);
 }
 
 #[test]

@@ -8,9 +8,11 @@
 //!    window the size of the maps), keeping a few distinct local maxima.
 //! 3. Those ranked again by their two-way evidence on the coarse grids ([`super::verify`]): the
 //!    field only sees B's walls, an alias that leaves A's walls in B's open space does not.
-//! 4. The best refined on a field at the coarser input's resolution (a small correlative search,
-//!    then Gauss–Newton), and those the evidence does not rule out once more on the finer input's
-//!    cells with a narrow kernel (sub-cell, sub-degree).
+//! 4. The best refined: a local search on the coarse field a few degrees wide (the spectra's peaks
+//!    can be that far off the rotation of a small overlap), a narrow one and Gauss–Newton on a
+//!    field at the coarser input's resolution, and, for those the evidence does not rule out,
+//!    Gauss–Newton once more on the finer input's cells with a narrow kernel (sub-cell,
+//!    sub-degree). The accepted one gets a last search a few degrees wide on those cells.
 //! 5. Verification on the grids at the coarser input's cell size: walls of either map confirmed
 //!    by the other within a cell, walls standing in the other's free space, the overlap area, and
 //!    the Birk & Carpin acceptance index. Thresholds are areas and lengths in metres, so they hold
@@ -33,7 +35,7 @@ use serde::Serialize;
 /// Settings of the aligner; the defaults are what the evaluation harness measured.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AlignOptions {
-    /// Cell size of the global search (m); default max(0.1, 2.5 × the coarser input's).
+    /// Cell size of the global search (m); default 2.5 × the coarser input's, within 0.1–0.3 m.
     pub coarse_resolution: Option<f64>,
     /// Rotation peaks taken from the Hough spectra (each also tried turned by π). Default 3.
     pub rotation_peaks: usize,
@@ -98,7 +100,7 @@ pub struct Hypothesis {
     pub matched_wall_m: f64,
     /// Length of wall, of either map, standing in the other's free space (m).
     pub contradicting_wall_m: f64,
-    /// What ranks hypotheses: metres of shared wall less five times the metres of contradicting
+    /// What ranks hypotheses: metres of shared wall less ten times the metres of contradicting
     /// wall (see [`super::verify`]).
     pub score: f64,
     /// Passes every threshold.
@@ -196,6 +198,9 @@ fn bounding_box(points: &[Point2<f64>]) -> (Point2<f64>, Point2<f64>) {
 
 const SPECTRUM_BINS: usize = 180;
 const COARSE_MIN: f64 = 0.1;
+/// The global search's cells at most (m): a third of a doorway, or the doors and corridors that
+/// tell one part of a building from another blur away.
+const COARSE_MAX: f64 = 0.3;
 /// Wall points the Hough spectra use at most.
 const SPECTRUM_POINTS: usize = 4000;
 /// Wall points the last refinement uses at most.
@@ -213,10 +218,20 @@ const NEAR_WINDOW_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
 /// cells: narrower than the search's, for sub-cell precision once in the basin (the harness,
 /// seed 1, 224 cases, against 1.5: 123 successes instead of 118, 4 wrong merges instead of 6).
 const NATIVE_SIGMA: f64 = 0.7;
-/// Coarse candidates ranked by their two-way evidence, per candidate refined.
-const PREFILTERED: usize = 4;
+/// Least distance between two rotation candidates (spectrum bins of 1°): nearer ones are one
+/// peak, which the local search on the coarse field (±[`COARSE_LOCAL_BINS`]) covers.
+const PEAK_SEPARATION_BINS: usize = 5;
+/// Half-width (spectrum bins of 1°) of the accepted hypothesis's last search, on the finer
+/// input's cells: the wider kernel before it can settle a degree or two off the narrow one's
+/// optimum (twice-coarser views of a small overlap).
+const NATIVE_LOCAL_BINS: f64 = 2.5;
+/// Half-width (spectrum bins of 1°) of the local search on the coarse field.
+const COARSE_LOCAL_BINS: f64 = 3.0;
 /// What a wall point of B costs where A knows free space, against 1 for a point on A's wall.
 const FREE_PENALTY: f32 = 0.5;
+/// How far from A's walls (kernel widths, i.e. coarse cells) a point of B on A's free space
+/// starts to cost.
+const FREE_BEYOND: f64 = 1.5;
 const NO_PRIOR: MotionPrior = MotionPrior {
     sigma_m: 1e9,
     sigma_rad: 1e9,
@@ -254,189 +269,22 @@ fn align_searching(
 ) -> Alignment {
     // Saved maps are mostly unexplored: the work below scales with the grids' area.
     let (a, b) = (&a.cropped(1), &b.cropped(1));
-    let fine = a.geometry().resolution().max(b.geometry().resolution());
-    let coarse = options
-        .coarse_resolution
-        .unwrap_or((2.5 * fine).max(COARSE_MIN));
-    let a_coarse = axis_aligned(a, coarse);
-    let a_fine = axis_aligned(a, fine);
-    // Both at the coarser input's cell size, so that the acceptance index compares like with like.
-    let b_fine = axis_aligned(b, fine);
-    let pa = wall_points(&a_coarse, coarse);
-    let pb_coarse = wall_points(b, coarse);
-    let pb_fine = wall_points(b, fine);
-    if pa.len() < 3 || pb_coarse.len() < 3 {
+    let grids = Grids::new(a, b, options);
+    let Some(pair) = Pair::new(a, b, &grids, options, global_search) else {
         return Alignment {
             status: AlignStatus::Rejected,
             hypotheses: Vec::new(),
             reason: "a map has almost no walls to align".into(),
         };
-    }
-    let (a_lo, a_hi) = bounding_box(&pa);
-    let (b_lo, b_hi) = bounding_box(&pb_coarse);
-    let a_centre = Point2::from((a_lo.coords + a_hi.coords) / 2.0);
-    let b_centre = Point2::from((b_lo.coords + b_hi.coords) / 2.0);
-    // Any overlap at all keeps the centres within half the summed diagonals.
-    let reach = ((a_hi - a_lo).norm() + (b_hi - b_lo).norm()) / 2.0 + coarse;
-    let window_cells = if global_search {
-        (reach / coarse).ceil() as usize
-    } else {
-        (NEAR_WINDOW_M / coarse).ceil() as usize
     };
-    let depth = (usize::BITS - (2 * window_cells + 1).leading_zeros()) as usize;
-    let mut field_coarse = LikelihoodField::of_map(&a_coarse, 1.0, depth.min(MAX_DEPTH));
-    field_coarse.penalise_free(&a_coarse, FREE_PENALTY);
-    field_coarse.freeze();
-    let field_fine = LikelihoodField::of_map(&a_fine, 1.5, 3);
-    let pb_fine_search = evenly(&pb_fine, LOCAL_SEARCH_POINTS);
-    // The last refinement runs on the finer input's cells (the same kernel width in metres), with
-    // B's wall cells at its own size (an even subset of at most NATIVE_POINTS): the coarser map's
-    // cells quantise, but their mean does not.
-    let finest = a.geometry().resolution().min(b.geometry().resolution());
-    let (field_native, pb_native) = {
-        let field =
-            LikelihoodField::of_map(&axis_aligned(a, finest), NATIVE_SIGMA * fine / finest, 0);
-        (
-            field,
-            evenly(&wall_points(b, b.geometry().resolution()), NATIVE_POINTS),
-        )
-    };
-
-    // Rotations: the spectra's peaks and their half-turn twins, and the hint's.
-    let centred = |p: &[Point2<f64>], c: Point2<f64>| -> Vec<Point2<f64>> {
-        p.iter().map(|q| Point2::from(q - c)).collect()
-    };
-    let (sa, sb) = if global_search {
-        (
-            hough::spectrum(
-                &centred(
-                    &evenly(&wall_points(&a_fine, fine), SPECTRUM_POINTS),
-                    a_centre,
-                ),
-                SPECTRUM_BINS,
-                fine,
-            ),
-            hough::spectrum(
-                &centred(&evenly(&pb_fine, SPECTRUM_POINTS), b_centre),
-                SPECTRUM_BINS,
-                fine,
-            ),
-        )
-    } else {
-        (Vec::new(), Vec::new())
-    };
-    let mut rotations: Vec<f64> = if global_search {
-        hough::rotation_candidates(&sa, &sb, options.rotation_peaks)
-            .into_iter()
-            .flat_map(|(phi, _)| [phi, phi + std::f64::consts::PI])
-            .collect()
-    } else {
-        Vec::new()
-    };
-    if let Some(h) = hint
-        && global_search
-    {
-        rotations.insert(0, xy_theta(&h).2);
-    }
-    let bin = std::f64::consts::PI / SPECTRUM_BINS as f64;
-
-    // Every search turns B about its own centre: about B's frame origin (a map corner, often metres
-    // away) a small rotation drags a large translation with it, which costs the global search
-    // finer rotation steps and would cut the local window and the Gauss–Newton step short.
-    let to_centre = pose(b_centre.x, b_centre.y, 0.0);
-    let from_centre = to_centre.inverse();
-    let centred_points =
-        |p: &[Point2<f64>]| -> Vec<Point2<f64>> { p.iter().map(|q| from_centre * q).collect() };
-    let global = CorrelativeMatcher::new(CorrelativeOptions {
-        linear_window: reach,
-        angular_window: bin / 2.0,
-        min_score: 0.0,
-    });
-    // The global search's cost grows with the points; an even subset keeps its shape.
-    let search_c = centred_points(&evenly(&pb_coarse, GLOBAL_SEARCH_POINTS));
-    // Candidates are poses of B's centre frame in A's frame.
-    let mut coarse_hits = Vec::new();
-    for &phi in &rotations {
-        let separation = (1.0 / coarse).ceil() as i32;
-        coarse_hits.extend(global.best_matches(
-            &field_coarse,
-            &search_c,
-            &pose(a_centre.x, a_centre.y, phi),
-            &NO_PRIOR,
-            options.hypotheses_per_rotation,
-            separation,
-        ));
-    }
-    if let Some(h) = hint {
-        let near = CorrelativeMatcher::new(CorrelativeOptions {
-            linear_window: NEAR_WINDOW_M,
-            angular_window: NEAR_WINDOW_RAD,
-            min_score: 0.0,
-        });
-        coarse_hits.extend(near.best_match(
-            &field_coarse,
-            &centred_points(&pb_coarse),
-            &(h * to_centre),
-            &NO_PRIOR,
-        ));
-    }
-    // The coarse field only sees B's walls; an alias that puts A's walls in B's open space scores
-    // as well there. The two-way evidence on the coarse grids, cheap at that size, ranks the
-    // candidates worth refining.
-    coarse_hits.sort_by(|x, y| y.score.total_cmp(&x.score));
-    coarse_hits.truncate(PREFILTERED * options.refined);
-    let b_coarse = axis_aligned(b, coarse);
-    let coarse_verifier = Verifier::new(&a_coarse, &b_coarse);
-    let mut ranked: Vec<(f64, _)> = coarse_hits
-        .into_iter()
-        .map(|hit| {
-            let net = coarse_verifier
-                .evidence(&(hit.pose * from_centre))
-                .net_wall_m();
-            (net, hit)
-        })
-        .collect();
-    ranked.sort_by(|x, y| y.0.total_cmp(&x.0));
-    let coarse_hits: Vec<_> = ranked
-        .into_iter()
-        .take(options.refined)
-        .map(|(_, hit)| hit)
-        .collect();
-
-    let local = CorrelativeMatcher::new(CorrelativeOptions {
-        linear_window: 2.0 * coarse,
-        angular_window: 1.0 * bin,
-        min_score: 0.0,
-    });
-    let refiner = GaussNewtonRefiner::new(GaussNewtonOptions {
-        max_shift: coarse,
-        iterations: 30,
-        tolerance: 1e-6,
-    });
-    let verifier = Verifier::new(&a_fine, &b_fine);
     let mut hypotheses: Vec<Hypothesis> = Vec::new();
-    let (fine_search_c, native_c) = (centred_points(&pb_fine_search), centred_points(&pb_native));
-    for hit in &coarse_hits {
-        let start = hit.pose;
-        let lattice = local
-            .best_match(&field_fine, &fine_search_c, &start, &NO_PRIOR)
-            .map_or(start, |m| m.pose);
-        let basin_c = refiner.refine(&field_fine, &fine_search_c, &lattice);
-        let mut h = verify(&verifier, &(basin_c * from_centre), options);
-        // The precise pass, on B's own cells, only for candidates the evidence does not already
-        // rule out (most aliases score nothing).
-        let refined_c = if h.score > 0.0 {
-            let r = refiner.refine(&field_native, &native_c, &basin_c);
-            h = verify(&verifier, &(r * from_centre), options);
-            r
-        } else {
-            basin_c
-        };
-        h.fit = GaussNewtonRefiner::score(&field_native, &native_c, &refined_c);
+    for start in pair.candidates(hint) {
+        let h = pair.refine(&start);
         // Two refinements of one basin: the verification figures cannot tell a degree apart, the
         // fit on the finest field can.
         let duplicate = hypotheses.iter_mut().find(|o| {
-            (o.transform.translation.vector - h.transform.translation.vector).norm() < 2.0 * coarse
+            (o.transform.translation.vector - h.transform.translation.vector).norm()
+                < 2.0 * pair.coarse
                 && angle_distance(o.theta, h.theta) < 2f64.to_radians()
         });
         match duplicate {
@@ -445,6 +293,19 @@ fn align_searching(
             None => hypotheses.push(h),
         }
     }
+    let mut alignment = decide(hypotheses, options);
+    if alignment.status == AlignStatus::Aligned {
+        let best = &mut alignment.hypotheses[0];
+        let polished = pair.polish(best);
+        if polished.valid && polished.fit > best.fit {
+            *best = polished;
+        }
+    }
+    alignment
+}
+
+/// The verdict on a pair's refined hypotheses.
+fn decide(mut hypotheses: Vec<Hypothesis>, options: &AlignOptions) -> Alignment {
     hypotheses.sort_by(|x, y| y.valid.cmp(&x.valid).then(y.score.total_cmp(&x.score)));
     let valid: Vec<&Hypothesis> = hypotheses.iter().filter(|h| h.valid).collect();
     let (status, reason) = match valid.as_slice() {
@@ -477,6 +338,278 @@ fn align_searching(
         status,
         hypotheses,
         reason,
+    }
+}
+
+/// The grids a [`Pair`] compares, at the coarse search's and the coarser input's cell sizes (both
+/// maps at one size, so that the evidence compares like with like).
+struct Grids {
+    coarse: f64,
+    fine: f64,
+    a_coarse: OccupancyGrid,
+    b_coarse: OccupancyGrid,
+    a_fine: OccupancyGrid,
+    b_fine: OccupancyGrid,
+}
+
+impl Grids {
+    fn new(a: &OccupancyGrid, b: &OccupancyGrid, options: &AlignOptions) -> Self {
+        let fine = a.geometry().resolution().max(b.geometry().resolution());
+        let coarse = options
+            .coarse_resolution
+            .unwrap_or((2.5 * fine).clamp(COARSE_MIN, COARSE_MAX.max(fine)));
+        Self {
+            coarse,
+            fine,
+            a_coarse: axis_aligned(a, coarse),
+            b_coarse: axis_aligned(b, coarse),
+            a_fine: axis_aligned(a, fine),
+            b_fine: axis_aligned(b, fine),
+        }
+    }
+}
+
+/// Two maps made ready for the search: A's likelihood fields, B's wall points, the rotations worth
+/// searching and the verifiers. Every pose a method takes or returns is of B's centre frame in A's
+/// frame: B turns about its own centre, since about its frame origin (a map corner, often metres
+/// away) a small rotation drags a large translation with it, which would cost the global search
+/// finer rotation steps and cut the local window and Gauss–Newton short.
+struct Pair<'a> {
+    options: &'a AlignOptions,
+    /// Over every overlapping translation and the spectra's rotations, or only near a guess.
+    global: bool,
+    coarse: f64,
+    /// The Hough rotations, each with its half-turn twin (none when only a guess is refined).
+    rotations: Vec<f64>,
+    a_centre: Point2<f64>,
+    /// B's centre frame in B's frame.
+    to_centre: Pose2,
+    /// B's frame in B's centre frame.
+    from_centre: Pose2,
+    /// Half the span of translations that make the maps overlap at all (m).
+    reach: f64,
+    field_coarse: LikelihoodField,
+    field_fine: LikelihoodField,
+    field_native: LikelihoodField,
+    /// B's walls in its centre frame: an even subset at the coarse cells (the global search),
+    /// all of them there (a hint's search), a subset at the fine cells and one at B's own cells.
+    search_c: Vec<Point2<f64>>,
+    coarse_c: Vec<Point2<f64>>,
+    fine_c: Vec<Point2<f64>>,
+    native_c: Vec<Point2<f64>>,
+    /// B's walls at its own cells, the local search's subset.
+    native_search_c: Vec<Point2<f64>>,
+    /// The coarser input's cell size (m).
+    fine: f64,
+    coarse_verifier: Verifier<'a>,
+    verifier: Verifier<'a>,
+}
+
+impl<'a> Pair<'a> {
+    /// `None` when a map has (almost) no walls.
+    fn new(
+        a: &OccupancyGrid,
+        b: &OccupancyGrid,
+        grids: &'a Grids,
+        options: &'a AlignOptions,
+        global_search: bool,
+    ) -> Option<Self> {
+        let (coarse, fine) = (grids.coarse, grids.fine);
+        let pa = wall_points(&grids.a_coarse, coarse);
+        let pb_coarse = wall_points(b, coarse);
+        let pb_fine = wall_points(b, fine);
+        if pa.len() < 3 || pb_coarse.len() < 3 {
+            return None;
+        }
+        let (a_lo, a_hi) = bounding_box(&pa);
+        let (b_lo, b_hi) = bounding_box(&pb_coarse);
+        let a_centre = Point2::from((a_lo.coords + a_hi.coords) / 2.0);
+        let b_centre = Point2::from((b_lo.coords + b_hi.coords) / 2.0);
+        // Any overlap at all keeps the centres within half the summed diagonals.
+        let reach = ((a_hi - a_lo).norm() + (b_hi - b_lo).norm()) / 2.0 + coarse;
+        let window_cells = if global_search {
+            (reach / coarse).ceil() as usize
+        } else {
+            (NEAR_WINDOW_M / coarse).ceil() as usize
+        };
+        let depth = (usize::BITS - (2 * window_cells + 1).leading_zeros()) as usize;
+        let mut field_coarse = LikelihoodField::of_map(&grids.a_coarse, 1.0, depth.min(MAX_DEPTH));
+        field_coarse.penalise_free(&grids.a_coarse, FREE_PENALTY, FREE_BEYOND);
+        field_coarse.freeze();
+        let field_fine = LikelihoodField::of_map(&grids.a_fine, 1.5, 3);
+        // The last refinement runs on the finer input's cells (the same kernel width in metres),
+        // with B's wall cells at its own size: the coarser map's cells quantise, their mean does
+        // not.
+        let finest = a.geometry().resolution().min(b.geometry().resolution());
+        let field_native =
+            LikelihoodField::of_map(&axis_aligned(a, finest), NATIVE_SIGMA * fine / finest, 2);
+        let pb_native = evenly(&wall_points(b, b.geometry().resolution()), NATIVE_POINTS);
+
+        // Rotations: the spectra's peaks and their half-turn twins.
+        let rotations = if global_search {
+            let spectrum = |p: &[Point2<f64>], c: Point2<f64>| {
+                let centred: Vec<Point2<f64>> = evenly(p, SPECTRUM_POINTS)
+                    .iter()
+                    .map(|q| Point2::from(q - c))
+                    .collect();
+                hough::spectrum(&centred, SPECTRUM_BINS, fine)
+            };
+            let sa = spectrum(&wall_points(&grids.a_fine, fine), a_centre);
+            let sb = spectrum(&pb_fine, b_centre);
+            hough::rotation_candidates(&sa, &sb, options.rotation_peaks, PEAK_SEPARATION_BINS)
+                .into_iter()
+                .flat_map(|(phi, _)| [phi, phi + std::f64::consts::PI])
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let to_centre = pose(b_centre.x, b_centre.y, 0.0);
+        let from_centre = to_centre.inverse();
+        let centred =
+            |p: &[Point2<f64>]| -> Vec<Point2<f64>> { p.iter().map(|q| from_centre * q).collect() };
+        Some(Self {
+            options,
+            global: global_search,
+            coarse,
+            rotations,
+            a_centre,
+            to_centre,
+            from_centre,
+            reach,
+            field_coarse,
+            field_fine,
+            field_native,
+            // The global search's cost grows with the points; an even subset keeps its shape.
+            search_c: centred(&evenly(&pb_coarse, GLOBAL_SEARCH_POINTS)),
+            coarse_c: centred(&pb_coarse),
+            fine_c: centred(&evenly(&pb_fine, LOCAL_SEARCH_POINTS)),
+            native_search_c: centred(&evenly(&pb_native, LOCAL_SEARCH_POINTS)),
+            native_c: centred(&pb_native),
+            fine,
+            coarse_verifier: Verifier::new(&grids.a_coarse, &grids.b_coarse),
+            verifier: Verifier::new(&grids.a_fine, &grids.b_fine),
+        })
+    }
+
+    /// Starting poses worth refining, best first: in a global search, the best few distinct
+    /// translations of each rotation (and of the hint's) by branch and bound on the coarse field;
+    /// the best near `hint`; all ranked by their two-way evidence on the coarse grids. The coarse
+    /// field only sees B's walls; an alias that puts A's walls in B's open space scores as well
+    /// there.
+    fn candidates(&self, hint: Option<Pose2>) -> Vec<Pose2> {
+        let bin = std::f64::consts::PI / SPECTRUM_BINS as f64;
+        let global = CorrelativeMatcher::new(CorrelativeOptions {
+            linear_window: self.reach,
+            angular_window: bin / 2.0,
+            min_score: 0.0,
+        });
+        let separation = (1.0 / self.coarse).ceil() as i32;
+        let rotations = hint
+            .filter(|_| self.global)
+            .map(|h| xy_theta(&h).2)
+            .into_iter()
+            .chain(self.rotations.iter().copied());
+        let mut hits = Vec::new();
+        for phi in rotations {
+            hits.extend(global.best_matches(
+                &self.field_coarse,
+                &self.search_c,
+                &pose(self.a_centre.x, self.a_centre.y, phi),
+                &NO_PRIOR,
+                self.options.hypotheses_per_rotation,
+                separation,
+            ));
+        }
+        if let Some(h) = hint {
+            let near = CorrelativeMatcher::new(CorrelativeOptions {
+                linear_window: NEAR_WINDOW_M,
+                angular_window: NEAR_WINDOW_RAD,
+                min_score: 0.0,
+            });
+            hits.extend(near.best_match(
+                &self.field_coarse,
+                &self.coarse_c,
+                &(h * self.to_centre),
+                &NO_PRIOR,
+            ));
+        }
+        let mut ranked: Vec<(f64, Pose2)> = hits
+            .into_iter()
+            .map(|hit| {
+                let e = self
+                    .coarse_verifier
+                    .evidence(&(hit.pose * self.from_centre));
+                (e.net_wall_m(), hit.pose)
+            })
+            .collect();
+        ranked.sort_by(|x, y| y.0.total_cmp(&x.0));
+        ranked
+            .into_iter()
+            .take(self.options.refined)
+            .map(|(_, p)| p)
+            .collect()
+    }
+
+    /// The hypothesis refined from `start`: a local search on the coarse field, wide in angle (the
+    /// spectra's peaks can be a few degrees off the rotation of a small overlap), a narrow one on
+    /// the fine field, Gauss–Newton there, and, unless the evidence already rules it out,
+    /// Gauss–Newton on the finer input's cells with a narrow kernel (sub-cell, sub-degree).
+    fn refine(&self, start: &Pose2) -> Hypothesis {
+        let bin = std::f64::consts::PI / SPECTRUM_BINS as f64;
+        let local = |linear_window: f64, angular_window: f64| {
+            CorrelativeMatcher::new(CorrelativeOptions {
+                linear_window,
+                angular_window,
+                min_score: 0.0,
+            })
+        };
+        let refiner = GaussNewtonRefiner::new(GaussNewtonOptions {
+            max_shift: self.coarse,
+            iterations: 30,
+            tolerance: 1e-6,
+        });
+        let widened = local(2.0 * self.coarse, COARSE_LOCAL_BINS * bin)
+            .best_match(&self.field_coarse, &self.search_c, start, &NO_PRIOR)
+            .map_or(*start, |m| m.pose);
+        let lattice = local(2.0 * self.coarse, bin)
+            .best_match(&self.field_fine, &self.fine_c, &widened, &NO_PRIOR)
+            .map_or(widened, |m| m.pose);
+        let basin = refiner.refine(&self.field_fine, &self.fine_c, &lattice);
+        let mut h = verify(&self.verifier, &(basin * self.from_centre), self.options);
+        // Most aliases score nothing; the precise pass is for the others.
+        let refined = if h.score > 0.0 {
+            let r = refiner.refine(&self.field_native, &self.native_c, &basin);
+            h = verify(&self.verifier, &(r * self.from_centre), self.options);
+            r
+        } else {
+            basin
+        };
+        h.fit = GaussNewtonRefiner::score(&self.field_native, &self.native_c, &refined);
+        h
+    }
+
+    /// The accepted hypothesis once more on the finer input's cells, from a search a few degrees
+    /// wide: the wider kernel of the fine pass can leave it a degree or two from the narrow
+    /// kernel's optimum, outside Gauss–Newton's reach (twice-coarser views of a small overlap).
+    fn polish(&self, h: &Hypothesis) -> Hypothesis {
+        let bin = std::f64::consts::PI / SPECTRUM_BINS as f64;
+        let start = h.transform * self.to_centre;
+        let on_lattice = CorrelativeMatcher::new(CorrelativeOptions {
+            linear_window: 2.0 * self.fine,
+            angular_window: NATIVE_LOCAL_BINS * bin,
+            min_score: 0.0,
+        })
+        .best_match(&self.field_native, &self.native_search_c, &start, &NO_PRIOR)
+        .map_or(start, |m| m.pose);
+        let refined = GaussNewtonRefiner::new(GaussNewtonOptions {
+            max_shift: self.coarse,
+            iterations: 30,
+            tolerance: 1e-6,
+        })
+        .refine(&self.field_native, &self.native_c, &on_lattice);
+        let mut out = verify(&self.verifier, &(refined * self.from_centre), self.options);
+        out.fit = GaussNewtonRefiner::score(&self.field_native, &self.native_c, &refined);
+        out
     }
 }
 

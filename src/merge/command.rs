@@ -111,6 +111,20 @@ impl MergeReport {
     }
 }
 
+/// The aligner's settings with `--ambiguity-ratio` checked (a share in (0, 1]).
+pub fn align_options(ambiguity_ratio: f64) -> Result<AlignOptions> {
+    if !(ambiguity_ratio > 0.0 && ambiguity_ratio <= 1.0) {
+        return Err(Error::bad_input(
+            "--ambiguity-ratio",
+            format!("`{ambiguity_ratio}`: a share of the best score, above 0 and at most 1"),
+        ));
+    }
+    Ok(AlignOptions {
+        ambiguity_ratio,
+        ..AlignOptions::default()
+    })
+}
+
 /// Parses a hint `I,J,x,y,theta` (the pose of map J's frame in map I's frame; m, m, rad).
 pub fn parse_hint(text: &str) -> Result<(usize, usize, Pose2)> {
     let bad = |m: &str| Error::bad_input("--hint", format!("`{text}`: {m}"));

@@ -8,7 +8,7 @@
 //! the second view's area that lies inside the first. Pairs of different places take their views
 //! from two different maps, or from two disjoint parts of one map; they must be refused.
 
-use super::align::{AlignOptions, AlignStatus, align};
+use super::align::{AlignOptions, AlignStatus, Hypothesis, align, align_near};
 use crate::grid::resample::PlacedGrid;
 use crate::grid::{CellState, GridGeometry, OccupancyGrid};
 use crate::pose::{Pose2, angle_distance, pose, xy_theta};
@@ -85,6 +85,12 @@ pub struct CaseResult {
     pub truth_hypothesis: Option<super::align::Hypothesis>,
     /// The figures of the second hypothesis.
     pub second: Option<super::align::Hypothesis>,
+    /// The truth's own figures: the answer refined and verified as the aligner would (not timed).
+    pub truth_fit: Option<Hypothesis>,
+    /// A valid hypothesis far from the answer fits the maps at least as well as the answer does
+    /// (scores at least the truth's): no method that reads only the two maps can prefer the
+    /// answer, and refusing is the right outcome.
+    pub indistinguishable: bool,
 }
 
 /// Counts per band.
@@ -103,8 +109,13 @@ pub struct BandSummary {
     /// Of the refusals, those where two distinct transforms passed verification (a self-similar
     /// world: the views hold the same walls in two places).
     pub ambiguous: usize,
+    /// Of the cases, those whose answer another transform fits as well
+    /// ([`CaseResult::indistinguishable`]).
+    pub indistinguishable: usize,
     /// Success share (for different places: refusal share).
     pub rate: f64,
+    /// Success share of the cases that are not indistinguishable.
+    pub rate_distinguishable: f64,
     /// Median alignment time (ms).
     pub median_ms: f64,
 }
@@ -324,7 +335,21 @@ pub fn run_case(case: &Case, options: &AlignOptions) -> CaseResult {
         })
     };
     let truth_rank = alignment.hypotheses.iter().position(close);
+    let truth_fit = case.truth.and_then(|t| {
+        align_near(&case.a, &case.b, options, &t)
+            .hypotheses
+            .into_iter()
+            .find(|h| close(h))
+    });
+    let indistinguishable = truth_fit.is_some_and(|t| {
+        alignment
+            .hypotheses
+            .iter()
+            .any(|h| h.valid && !close(h) && h.score >= t.score)
+    });
     CaseResult {
+        truth_fit,
+        indistinguishable,
         best: alignment.hypotheses.first().copied(),
         second: alignment.hypotheses.get(1).copied(),
         truth_hypothesis: truth_rank.map(|i| alignment.hypotheses[i]),
@@ -372,7 +397,18 @@ fn grouped(results: &[CaseResult], key: impl Fn(&CaseResult) -> String) -> Vec<B
                 count(Outcome::Refused),
             );
             let different = rs.iter().all(|r| r.band == DIFFERENT);
+            let indistinguishable = rs.iter().filter(|r| r.indistinguishable).count();
+            let distinguishable_success = rs
+                .iter()
+                .filter(|r| !r.indistinguishable && r.outcome == Outcome::Success)
+                .count();
             BandSummary {
+                indistinguishable,
+                rate_distinguishable: if different {
+                    refused as f64 / rs.len().max(1) as f64
+                } else {
+                    distinguishable_success as f64 / (rs.len() - indistinguishable).max(1) as f64
+                },
                 band: k,
                 cases: rs.len(),
                 success,

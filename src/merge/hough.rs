@@ -37,9 +37,9 @@ pub fn spectrum(points: &[Point2<f64>], bins: usize, rho_step: f64) -> Vec<f64> 
 }
 
 /// Rotations φ ∈ [0, π) that map the directions of spectrum `b` onto those of `a` (a point p of b's
-/// frame goes to R(φ)·p), the `n` strongest local maxima of the circular cross-correlation, best
-/// first, as (φ, strength relative to the best).
-pub fn rotation_candidates(a: &[f64], b: &[f64], n: usize) -> Vec<(f64, f64)> {
+/// frame goes to R(φ)·p), the `n` strongest local maxima of the circular cross-correlation at
+/// least `separation` bins from a stronger one, best first, as (φ, strength relative to the best).
+pub fn rotation_candidates(a: &[f64], b: &[f64], n: usize, separation: usize) -> Vec<(f64, f64)> {
     let bins = a.len();
     assert_eq!(bins, b.len(), "spectra of equal length");
     // Centred spectra: a flat spectrum (curved walls) then correlates to nothing rather than to
@@ -61,9 +61,19 @@ pub fn rotation_candidates(a: &[f64], b: &[f64], n: usize) -> Vec<(f64, f64)> {
         .collect();
     peaks.sort_by(|x, y| y.1.total_cmp(&x.1));
     let best = peaks.first().map_or(1.0, |p| p.1.abs().max(1e-12));
-    peaks
-        .into_iter()
-        .take(n)
+    // A broad peak has shoulders that are local maxima too: they would take the places of
+    // distinct rotations.
+    let mut kept: Vec<(usize, f64)> = Vec::new();
+    for (k, v) in peaks {
+        let apart = |j: usize| {
+            let d = k.abs_diff(j);
+            d.min(bins - d) >= separation
+        };
+        if kept.len() < n && kept.iter().all(|&(j, _)| apart(j)) {
+            kept.push((k, v));
+        }
+    }
+    kept.into_iter()
         .map(|(k, v)| (std::f64::consts::PI * k as f64 / bins as f64, v / best))
         .collect()
 }
@@ -111,13 +121,34 @@ mod tests {
             .inverse();
             let b: Vec<Point2<f64>> = a.iter().map(|p| to_b * p).collect();
             let (sa, sb) = (spectrum(&a, 180, 0.05), spectrum(&b, 180, 0.05));
-            let c = rotation_candidates(&sa, &sb, 3);
+            let c = rotation_candidates(&sa, &sb, 3, 5);
             let modulo_pi = |x: f64| angle_distance(2.0 * x, 2.0 * phi) / 2.0;
             assert!(
                 modulo_pi(c[0].0) < 1.5f64.to_radians(),
                 "φ = {phi}, candidates {c:?}"
             );
         }
+    }
+
+    #[test]
+    fn a_peak_with_a_notch_is_one_candidate_and_the_next_distinct_peak_follows() {
+        // Against a single direction, the correlation is the other spectrum itself: a broad peak
+        // at 30° with a notch at 31° (two local maxima), and a weaker one at 100°.
+        let mut a = vec![0.0; 180];
+        for (k, v) in a.iter_mut().enumerate() {
+            let bump = |c: f64, w: f64| (-0.5 * ((k as f64 - c) / w).powi(2)).exp();
+            *v = bump(31.0, 3.0) + 0.5 * bump(100.0, 3.0);
+        }
+        a[31] -= 0.1;
+        let mut b = vec![0.0; 180];
+        b[0] = 1.0;
+        let degrees = |c: Vec<(f64, f64)>| -> Vec<usize> {
+            c.iter()
+                .map(|(phi, _)| phi.to_degrees().round() as usize)
+                .collect()
+        };
+        assert_eq!(degrees(rotation_candidates(&a, &b, 2, 1)), vec![30, 32]);
+        assert_eq!(degrees(rotation_candidates(&a, &b, 2, 5)), vec![30, 100]);
     }
 
     #[test]

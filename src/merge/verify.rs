@@ -16,8 +16,9 @@ use crate::grid::{CellState, OccupancyGrid};
 use crate::pose::Pose2;
 
 /// How many metres of matched wall a metre of contradicting wall cancels: an alias of a symmetric
-/// map matches most walls too, but not all.
-pub const CONTRADICTION_WEIGHT: f64 = 5.0;
+/// map matches most walls too, but not all. (The harness, seeds 1–6, 1344 cases: 10 against 5
+/// gave 17 more successes and 3 fewer wrong merges.)
+pub const CONTRADICTION_WEIGHT: f64 = 10.0;
 
 /// Squared distance (cells) within which a wall matches a wall: the eight neighbours.
 const WALL_TOLERANCE_SQ: f32 = 2.0;

@@ -144,18 +144,18 @@ impl LikelihoodField {
         }
     }
 
-    /// Sets every cell that `map` knows as free and that lies farther than about two kernel widths
-    /// from any wall to −`penalty`, and rebuilds the pyramid. Scores then count a point landing in
+    /// Sets every cell that `map` knows as free and that lies farther than about `beyond` kernel
+    /// widths from any wall to −`penalty`, and rebuilds the pyramid. Scores then count a point landing in
     /// known free space against a pose (what map alignment needs: a wall of one map across the
     /// other's free space contradicts it), while unknown space stays neutral. Incremental updates
     /// are not possible after this.
-    pub fn penalise_free(&mut self, map: &OccupancyGrid, penalty: f32) {
+    pub fn penalise_free(&mut self, map: &OccupancyGrid, penalty: f32, beyond: f64) {
         assert_eq!(
             map.geometry(),
             &self.geometry,
             "field and map share a geometry"
         );
-        let far = (-2.0f64).exp() as f32;
+        let far = (-0.5 * beyond * beyond).exp() as f32;
         let base = &mut self.levels[0].values;
         for (i, v) in base.iter_mut().enumerate() {
             if *v < far && map.state(i) == CellState::Free {
@@ -367,7 +367,7 @@ mod tests {
     fn penalised_free_space_keeps_bounds_upper_bounds() {
         let map = random_map(8, 45, 33);
         let mut field = LikelihoodField::of_map(&map, 1.0, 3);
-        field.penalise_free(&map, 0.5);
+        field.penalise_free(&map, 0.5, 2.0);
         assert!((0..33).any(|r| (0..45).any(|c| field.at(c, r) == -0.5)));
         for k in 1..=3 {
             let span = 1 << k;
@@ -389,7 +389,7 @@ mod tests {
     fn frozen_bounds_are_the_exact_window_maxima() {
         let map = random_map(4, 41, 27);
         let mut field = LikelihoodField::of_map(&map, 1.0, 4);
-        field.penalise_free(&map, 0.5);
+        field.penalise_free(&map, 0.5, 2.0);
         field.freeze();
         for k in 1..=4 {
             let span = 1 << k;
