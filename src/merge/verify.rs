@@ -3,7 +3,7 @@
 //! Birk & Carpin's acceptance index counts every cell where the maps disagree, so a wall one
 //! cell off — what any resampling or a one-cell SLAM error produces — costs as much as a wall
 //! where the other map saw through. Here walls are compared with a tolerance of one cell (eight
-//! neighbours), in both directions: a wall of B that lands where A saw free space far from any of
+//! neighbours) or 5 cm, whichever is larger, in both directions: a wall of B that lands where A saw free space far from any of
 //! A's walls, or a wall of A inside B's free space far from B's walls, contradicts the transform.
 //! A true transform leaves almost no contradiction in either direction; an alias of a symmetric or
 //! repetitive map matches many walls too, but puts some of the other map's walls in the open.
@@ -20,8 +20,11 @@ use crate::pose::Pose2;
 /// gave 17 more successes and 3 fewer wrong merges.)
 pub const CONTRADICTION_WEIGHT: f64 = 10.0;
 
-/// Squared distance (cells) within which a wall matches a wall: the eight neighbours.
+/// Squared distance (cells) within which a wall matches a wall, at least: the eight neighbours.
 const WALL_TOLERANCE_SQ: f32 = 2.0;
+/// Distance (m) within which a wall matches a wall, at least: a SLAM map at 2 cm cells carries
+/// wall jitter of a few centimetres, which one cell does not absorb.
+const WALL_TOLERANCE_M: f64 = 0.05;
 
 /// What one transform does to the two maps.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -168,6 +171,7 @@ impl<'a> Verifier<'a> {
 
 fn near_walls(map: &OccupancyGrid) -> Vec<bool> {
     let g = map.geometry();
+    let tolerance_sq = WALL_TOLERANCE_SQ.max((WALL_TOLERANCE_M / g.resolution()).powi(2) as f32);
     let walls: Vec<bool> = map
         .states()
         .iter()
@@ -175,7 +179,7 @@ fn near_walls(map: &OccupancyGrid) -> Vec<bool> {
         .collect();
     squared_distance_transform(g.width(), g.height(), &walls)
         .into_iter()
-        .map(|d| d <= WALL_TOLERANCE_SQ)
+        .map(|d| d <= tolerance_sq)
         .collect()
 }
 
@@ -188,16 +192,21 @@ mod tests {
     /// A 4 × 3 m room at 0.05 m (walls one cell thick, inside free, outside unknown) with a
     /// 1 m wall stub from the middle of its left wall: not symmetric under a half turn.
     fn room() -> OccupancyGrid {
-        let res = 0.05;
-        let (w, h) = (100, 80);
+        room_at(0.05)
+    }
+
+    /// The room of [`room`] at cells of `res` metres.
+    fn room_at(res: f64) -> OccupancyGrid {
+        let cells = |m: f64| (m / res).round() as usize;
+        let (w, h) = (cells(5.0), cells(4.0));
         let g = GridGeometry::new(res, pose(0.0, 0.0, 0.0), w, h).unwrap();
-        let (x0, y0, x1, y1) = (10, 10, 90, 70);
+        let (x0, y0, x1, y1) = (cells(0.5), cells(0.5), cells(4.5), cells(3.5));
         let states: Vec<CellState> = (0..g.len())
             .map(|i| {
                 let (c, r) = g.col_row(i);
                 let border = (c == x0 || c == x1) && (y0..=y1).contains(&r)
                     || (r == y0 || r == y1) && (x0..=x1).contains(&c);
-                let stub = r == 40 && (x0..x0 + 20).contains(&c);
+                let stub = r == cells(2.0) && (x0..x0 + cells(1.0)).contains(&c);
                 if border || stub {
                     CellState::Occupied
                 } else if c > x0 && c < x1 && r > y0 && r < y1 {
@@ -208,6 +217,18 @@ mod tests {
             })
             .collect();
         OccupancyGrid::from_states(g, &states)
+    }
+
+    #[test]
+    fn on_fine_cells_walls_a_few_centimetres_off_still_match() {
+        // At 2 cm a SLAM map's walls jitter by more than a cell; 5 cm is forgiven, 15 cm is not.
+        let map = room_at(0.02);
+        let v = Verifier::new(&map, &map);
+        let near = v.evidence(&pose(0.04, 0.0, 0.0));
+        assert_eq!(near.contradicting_wall_m(), 0.0, "{near:?}");
+        assert!(near.matched_wall_m() > 11.5, "{near:?}");
+        let far = v.evidence(&pose(0.16, 0.0, 0.0));
+        assert!(far.contradicting_wall_m() > 4.0, "{far:?}");
     }
 
     #[test]
