@@ -14,8 +14,8 @@
 //!    Gauss–Newton once more on the finer input's cells with a narrow kernel (sub-cell,
 //!    sub-degree). The accepted one gets a last search a few degrees wide on those cells.
 //! 5. Verification on the grids at the coarser input's cell size: walls of either map confirmed
-//!    by the other within a cell, walls standing in the other's free space, the overlap area, and
-//!    the Birk & Carpin acceptance index. Thresholds are areas and lengths in metres, so they hold
+//!    by the other within a cell (or 5 cm), walls standing in the other's free space, the overlap
+//!    area, and the Birk & Carpin acceptance index. Thresholds are areas and lengths in metres, so they hold
 //!    across resolutions.
 //!
 //! "No valid transform" is an answer: when nothing passes, or when two distinct transforms pass
@@ -94,7 +94,7 @@ pub struct Hypothesis {
     /// Area known in both (m²).
     pub overlap_m2: f64,
     /// Share of the walls, of both maps, inside the other's known area that the other confirms
-    /// (within a cell).
+    /// (within a cell, or 5 cm).
     pub wall_match: f64,
     /// Length of wall the maps share (m).
     pub matched_wall_m: f64,
