@@ -197,6 +197,8 @@ fn bounding_box(points: &[Point2<f64>]) -> (Point2<f64>, Point2<f64>) {
 }
 
 const SPECTRUM_BINS: usize = 180;
+/// One spectrum bin (rad).
+const BIN: f64 = std::f64::consts::PI / SPECTRUM_BINS as f64;
 const COARSE_MIN: f64 = 0.1;
 /// The global search's cells at most (m): a third of a doorway, or the doors and corridors that
 /// tell one part of a building from another blur away.
@@ -236,6 +238,15 @@ const NO_PRIOR: MotionPrior = MotionPrior {
     sigma_m: 1e9,
     sigma_rad: 1e9,
 };
+
+/// A correlative search over ± `linear_window` m and ± `angular_window` rad, without a prior.
+fn matcher(linear_window: f64, angular_window: f64) -> CorrelativeMatcher {
+    CorrelativeMatcher::new(CorrelativeOptions {
+        linear_window,
+        angular_window,
+        min_score: 0.0,
+    })
+}
 
 /// Aligns `b` to `a`. `hint`, a guess of the pose of B's frame in A's frame (a rendezvous), is
 /// searched around and verified like any other candidate. Both maps need walls; callers check.
@@ -403,6 +414,7 @@ struct Pair<'a> {
     fine: f64,
     coarse_verifier: Verifier<'a>,
     verifier: Verifier<'a>,
+    refiner: GaussNewtonRefiner,
 }
 
 impl<'a> Pair<'a> {
@@ -488,6 +500,11 @@ impl<'a> Pair<'a> {
             fine,
             coarse_verifier: Verifier::new(&grids.a_coarse, &grids.b_coarse),
             verifier: Verifier::new(&grids.a_fine, &grids.b_fine),
+            refiner: GaussNewtonRefiner::new(GaussNewtonOptions {
+                max_shift: coarse,
+                iterations: 30,
+                tolerance: 1e-6,
+            }),
         })
     }
 
@@ -497,12 +514,7 @@ impl<'a> Pair<'a> {
     /// field only sees B's walls; an alias that puts A's walls in B's open space scores as well
     /// there.
     fn candidates(&self, hint: Option<Pose2>) -> Vec<Pose2> {
-        let bin = std::f64::consts::PI / SPECTRUM_BINS as f64;
-        let global = CorrelativeMatcher::new(CorrelativeOptions {
-            linear_window: self.reach,
-            angular_window: bin / 2.0,
-            min_score: 0.0,
-        });
+        let global = matcher(self.reach, BIN / 2.0);
         let separation = (1.0 / self.coarse).ceil() as i32;
         let rotations = hint
             .filter(|_| self.global)
@@ -521,12 +533,7 @@ impl<'a> Pair<'a> {
             ));
         }
         if let Some(h) = hint {
-            let near = CorrelativeMatcher::new(CorrelativeOptions {
-                linear_window: NEAR_WINDOW_M,
-                angular_window: NEAR_WINDOW_RAD,
-                min_score: 0.0,
-            });
-            hits.extend(near.best_match(
+            hits.extend(matcher(NEAR_WINDOW_M, NEAR_WINDOW_RAD).best_match(
                 &self.field_coarse,
                 &self.coarse_c,
                 &(h * self.to_centre),
@@ -555,61 +562,49 @@ impl<'a> Pair<'a> {
     /// the fine field, Gauss–Newton there, and, unless the evidence already rules it out,
     /// Gauss–Newton on the finer input's cells with a narrow kernel (sub-cell, sub-degree).
     fn refine(&self, start: &Pose2) -> Hypothesis {
-        let bin = std::f64::consts::PI / SPECTRUM_BINS as f64;
-        let local = |linear_window: f64, angular_window: f64| {
-            CorrelativeMatcher::new(CorrelativeOptions {
-                linear_window,
-                angular_window,
-                min_score: 0.0,
-            })
-        };
-        let refiner = GaussNewtonRefiner::new(GaussNewtonOptions {
-            max_shift: self.coarse,
-            iterations: 30,
-            tolerance: 1e-6,
-        });
-        let widened = local(2.0 * self.coarse, COARSE_LOCAL_BINS * bin)
+        let widened = matcher(2.0 * self.coarse, COARSE_LOCAL_BINS * BIN)
             .best_match(&self.field_coarse, &self.search_c, start, &NO_PRIOR)
             .map_or(*start, |m| m.pose);
-        let lattice = local(2.0 * self.coarse, bin)
+        let lattice = matcher(2.0 * self.coarse, BIN)
             .best_match(&self.field_fine, &self.fine_c, &widened, &NO_PRIOR)
             .map_or(widened, |m| m.pose);
-        let basin = refiner.refine(&self.field_fine, &self.fine_c, &lattice);
-        let mut h = verify(&self.verifier, &(basin * self.from_centre), self.options);
+        let basin = self
+            .refiner
+            .refine(&self.field_fine, &self.fine_c, &lattice);
+        let h = self.judged(&basin);
         // Most aliases score nothing; the precise pass is for the others.
-        let refined = if h.score > 0.0 {
-            let r = refiner.refine(&self.field_native, &self.native_c, &basin);
-            h = verify(&self.verifier, &(r * self.from_centre), self.options);
-            r
+        if h.score > 0.0 {
+            self.judged(
+                &self
+                    .refiner
+                    .refine(&self.field_native, &self.native_c, &basin),
+            )
         } else {
-            basin
-        };
-        h.fit = GaussNewtonRefiner::score(&self.field_native, &self.native_c, &refined);
-        h
+            h
+        }
     }
 
     /// The accepted hypothesis once more on the finer input's cells, from a search a few degrees
     /// wide: the wider kernel of the fine pass can leave it a degree or two from the narrow
     /// kernel's optimum, outside Gauss–Newton's reach (twice-coarser views of a small overlap).
     fn polish(&self, h: &Hypothesis) -> Hypothesis {
-        let bin = std::f64::consts::PI / SPECTRUM_BINS as f64;
         let start = h.transform * self.to_centre;
-        let on_lattice = CorrelativeMatcher::new(CorrelativeOptions {
-            linear_window: 2.0 * self.fine,
-            angular_window: NATIVE_LOCAL_BINS * bin,
-            min_score: 0.0,
-        })
-        .best_match(&self.field_native, &self.native_search_c, &start, &NO_PRIOR)
-        .map_or(start, |m| m.pose);
-        let refined = GaussNewtonRefiner::new(GaussNewtonOptions {
-            max_shift: self.coarse,
-            iterations: 30,
-            tolerance: 1e-6,
-        })
-        .refine(&self.field_native, &self.native_c, &on_lattice);
-        let mut out = verify(&self.verifier, &(refined * self.from_centre), self.options);
-        out.fit = GaussNewtonRefiner::score(&self.field_native, &self.native_c, &refined);
-        out
+        let on_lattice = matcher(2.0 * self.fine, NATIVE_LOCAL_BINS * BIN)
+            .best_match(&self.field_native, &self.native_search_c, &start, &NO_PRIOR)
+            .map_or(start, |m| m.pose);
+        self.judged(
+            &self
+                .refiner
+                .refine(&self.field_native, &self.native_c, &on_lattice),
+        )
+    }
+
+    /// The verification figures of `at` (a pose of B's centre frame) and its fit on the finest
+    /// field.
+    fn judged(&self, at: &Pose2) -> Hypothesis {
+        let mut h = verify(&self.verifier, &(at * self.from_centre), self.options);
+        h.fit = GaussNewtonRefiner::score(&self.field_native, &self.native_c, at);
+        h
     }
 }
 
