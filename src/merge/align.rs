@@ -453,8 +453,14 @@ impl<'a> Pair<'a> {
         // with B's wall cells at its own size: the coarser map's cells quantise, their mean does
         // not.
         let finest = a.geometry().resolution().min(b.geometry().resolution());
-        let field_native =
-            LikelihoodField::of_map(&axis_aligned(a, finest), NATIVE_SIGMA * fine / finest, 2);
+        let resampled;
+        let a_finest = if finest == fine {
+            &grids.a_fine
+        } else {
+            resampled = axis_aligned(a, finest);
+            &resampled
+        };
+        let field_native = LikelihoodField::of_map(a_finest, NATIVE_SIGMA * fine / finest, 2);
         let pb_native = evenly(&wall_points(b, b.geometry().resolution()), NATIVE_POINTS);
 
         // Rotations: the spectra's peaks and their half-turn twins.
