@@ -15,8 +15,8 @@
 //!    sub-degree). The accepted one gets a last search a few degrees wide on those cells.
 //! 5. Verification on the grids at the coarser input's cell size: walls of either map confirmed
 //!    by the other within a cell (or 5 cm), walls standing in the other's free space, the overlap
-//!    area, and the Birk & Carpin acceptance index. Thresholds are areas and lengths in metres, so they hold
-//!    across resolutions.
+//!    area, and the Birk & Carpin acceptance index. Thresholds are areas and lengths in metres, so
+//!    they hold across resolutions.
 //!
 //! "No valid transform" is an answer: when nothing passes, or when two distinct transforms pass
 //! with nearly the same score (a symmetric or repetitive map), the pair is not merged.
@@ -295,7 +295,7 @@ fn align_searching(
         // fit on the finest field can.
         let duplicate = hypotheses.iter_mut().find(|o| {
             (o.transform.translation.vector - h.transform.translation.vector).norm()
-                < 2.0 * pair.coarse
+                < 2.0 * pair.grids.coarse
                 && angle_distance(o.theta, h.theta) < 2f64.to_radians()
         });
         match duplicate {
@@ -389,7 +389,8 @@ struct Pair<'a> {
     options: &'a AlignOptions,
     /// Over every overlapping translation and the spectra's rotations, or only near a guess.
     global: bool,
-    coarse: f64,
+    /// The grids compared, and their cell sizes.
+    grids: &'a Grids,
     /// The Hough rotations, each with its half-turn twin (none when only a guess is refined).
     rotations: Vec<f64>,
     a_centre: Point2<f64>,
@@ -410,8 +411,6 @@ struct Pair<'a> {
     native_c: Vec<Point2<f64>>,
     /// B's walls at its own cells, the local search's subset.
     native_search_c: Vec<Point2<f64>>,
-    /// The coarser input's cell size (m).
-    fine: f64,
     coarse_verifier: Verifier<'a>,
     verifier: Verifier<'a>,
     refiner: GaussNewtonRefiner,
@@ -488,7 +487,7 @@ impl<'a> Pair<'a> {
         Some(Self {
             options,
             global: global_search,
-            coarse,
+            grids,
             rotations,
             a_centre,
             to_centre,
@@ -503,7 +502,6 @@ impl<'a> Pair<'a> {
             fine_c: centred(&evenly(&pb_fine, LOCAL_SEARCH_POINTS)),
             native_search_c: centred(&evenly(&pb_native, LOCAL_SEARCH_POINTS)),
             native_c: centred(&pb_native),
-            fine,
             coarse_verifier: Verifier::new(&grids.a_coarse, &grids.b_coarse),
             verifier: Verifier::new(&grids.a_fine, &grids.b_fine),
             refiner: GaussNewtonRefiner::new(GaussNewtonOptions {
@@ -521,7 +519,7 @@ impl<'a> Pair<'a> {
     /// there.
     fn candidates(&self, hint: Option<Pose2>) -> Vec<Pose2> {
         let global = matcher(self.reach, BIN / 2.0);
-        let separation = (1.0 / self.coarse).ceil() as i32;
+        let separation = (1.0 / self.grids.coarse).ceil() as i32;
         let rotations = hint
             .filter(|_| self.global)
             .map(|h| xy_theta(&h).2)
@@ -568,10 +566,10 @@ impl<'a> Pair<'a> {
     /// the fine field, Gauss–Newton there, and, unless the evidence already rules it out,
     /// Gauss–Newton on the finer input's cells with a narrow kernel (sub-cell, sub-degree).
     fn refine(&self, start: &Pose2) -> Hypothesis {
-        let widened = matcher(2.0 * self.coarse, COARSE_LOCAL_BINS * BIN)
+        let widened = matcher(2.0 * self.grids.coarse, COARSE_LOCAL_BINS * BIN)
             .best_match(&self.field_coarse, &self.search_c, start, &NO_PRIOR)
             .map_or(*start, |m| m.pose);
-        let lattice = matcher(2.0 * self.coarse, BIN)
+        let lattice = matcher(2.0 * self.grids.coarse, BIN)
             .best_match(&self.field_fine, &self.fine_c, &widened, &NO_PRIOR)
             .map_or(widened, |m| m.pose);
         let basin = self
@@ -595,7 +593,7 @@ impl<'a> Pair<'a> {
     /// kernel's optimum, outside Gauss–Newton's reach (twice-coarser views of a small overlap).
     fn polish(&self, h: &Hypothesis) -> Hypothesis {
         let start = h.transform * self.to_centre;
-        let on_lattice = matcher(2.0 * self.fine, NATIVE_LOCAL_BINS * BIN)
+        let on_lattice = matcher(2.0 * self.grids.fine, NATIVE_LOCAL_BINS * BIN)
             .best_match(&self.field_native, &self.native_search_c, &start, &NO_PRIOR)
             .map_or(start, |m| m.pose);
         self.judged(

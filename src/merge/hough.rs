@@ -65,11 +65,14 @@ pub fn rotation_candidates(a: &[f64], b: &[f64], n: usize, separation: usize) ->
     // distinct rotations.
     let mut kept: Vec<(usize, f64)> = Vec::new();
     for (k, v) in peaks {
+        if kept.len() == n {
+            break;
+        }
         let apart = |j: usize| {
             let d = k.abs_diff(j);
             d.min(bins - d) >= separation
         };
-        if kept.len() < n && kept.iter().all(|&(j, _)| apart(j)) {
+        if kept.iter().all(|&(j, _)| apart(j)) {
             kept.push((k, v));
         }
     }

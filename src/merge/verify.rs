@@ -1,14 +1,14 @@
 //! The evidence for a candidate transform, read off the two maps at the coarser one's cell size.
 //!
-//! Birk & Carpin's acceptance index counts every cell where the maps disagree, so a wall one
-//! cell off — what any resampling or a one-cell SLAM error produces — costs as much as a wall
-//! where the other map saw through. Here walls are compared with a tolerance of one cell (eight
-//! neighbours) or 5 cm, whichever is larger, in both directions: a wall of B that lands where A saw free space far from any of
-//! A's walls, or a wall of A inside B's free space far from B's walls, contradicts the transform.
-//! A true transform leaves almost no contradiction in either direction; an alias of a symmetric or
-//! repetitive map matches many walls too, but puts some of the other map's walls in the open.
-//! Everything is counted in cells of one size and reported in metres, so that the thresholds
-//! hold across resolutions.
+//! Birk & Carpin's acceptance index counts every cell where the maps disagree, so a wall one cell
+//! off — what any resampling or a one-cell SLAM error produces — costs as much as a wall where the
+//! other map saw through. Here walls are compared with a tolerance of one cell (eight neighbours)
+//! or 5 cm, whichever is larger, in both directions: a wall of B that lands where A saw free space
+//! far from any of A's walls, or a wall of A inside B's free space far from B's walls, contradicts
+//! the transform. A true transform leaves almost no contradiction in either direction; an alias of
+//! a symmetric or repetitive map matches many walls too, but puts some of the other map's walls in
+//! the open. Everything is counted in cells of one size and reported in metres, so that the
+//! thresholds hold across resolutions.
 
 use super::acceptance::{Agreement, CellMap};
 use crate::grid::distance::squared_distance_transform;
