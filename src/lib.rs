@@ -11,6 +11,7 @@ pub mod grid;
 pub mod io;
 pub mod live;
 pub mod merge;
+pub mod numeric;
 pub mod pictures;
 pub mod pose;
 pub mod robot;

@@ -491,3 +491,87 @@ fn hints_seed_the_search_but_are_verified_like_any_candidate() {
         assert!(!env.path().join("x.yaml").exists());
     }
 }
+
+/// A map at 0.05 m over [x0, x1] × [y0, y1] (m, world frame), each cell's state given by `state`
+/// at its centre.
+fn drawn(
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+    state: impl Fn(f64, f64) -> mrmap::grid::CellState,
+) -> OccupancyGrid {
+    use mrmap::grid::GridGeometry;
+    let res = 0.05;
+    let cells = |m: f64| (m / res).round() as usize;
+    let g = GridGeometry::new(res, pose(x0, y0, 0.0), cells(x1 - x0), cells(y1 - y0)).unwrap();
+    let states: Vec<_> = (0..g.len())
+        .map(|i| {
+            let (c, r) = g.col_row(i);
+            let p = g.cell_center(c, r);
+            state(p.x, p.y)
+        })
+        .collect();
+    OccupancyGrid::from_states(g, &states)
+}
+
+#[test]
+fn walls_that_all_run_one_way_do_not_hold_a_slide_along_them() {
+    use mrmap::grid::CellState::{Free, Occupied, Unknown};
+    use mrmap::merge::align::align_near;
+    let near = |v: f64, at: f64| (v - at).abs() < 0.03;
+    // A saw 8 × 5 m of open floor along one straight wall. B saw a room 10 m wide whose floor is
+    // that wall and whose side walls, raised off the floor, stand beyond A's view. B may slide a
+    // metre either way along the wall: nothing either map saw holds it.
+    let across = |x: f64, y: f64, with: bool| with && near(x, 4.0) && (0.0..2.0).contains(&y);
+    let a_view = |with_across: bool| {
+        drawn((0.0, 8.0), (0.0, 5.0), move |x, y| {
+            if near(y, 0.025) || across(x, y, with_across) {
+                Occupied
+            } else {
+                Free
+            }
+        })
+    };
+    let b_view = |with_across: bool| {
+        drawn((-1.2, 9.2), (-0.5, 3.5), move |x, y| {
+            let room = (-1.0..=9.0).contains(&x) && (0.0..3.0).contains(&y);
+            let sides = (near(x, -1.0) || near(x, 9.0)) && (0.6..3.0).contains(&y);
+            if room && near(y, 0.025) || sides || across(x, y, with_across) {
+                Occupied
+            } else if room {
+                Free
+            } else {
+                Unknown
+            }
+        })
+    };
+    let identity = pose(0.0, 0.0, 0.0);
+    let (a, b) = (a_view(false), b_view(false));
+    // Re-estimated from the answer (a pair merged before), the wall alone passes every other
+    // test: 8 m of it matched, nothing contradicting.
+    let unchecked = AlignOptions {
+        min_constraint_m: 0.0,
+        ..AlignOptions::default()
+    };
+    let al = align_near(&a, &b, &unchecked, &identity);
+    assert_eq!(al.status, AlignStatus::Aligned, "{}", al.reason);
+    let best = &al.hypotheses[0];
+    assert!(
+        best.matched_wall_m > 7.0 && best.constraint_m < 0.3,
+        "{best:?}"
+    );
+    assert!(best.contradicting_wall_m == 0.0, "{best:?}");
+    for al in [
+        align_near(&a, &b, &AlignOptions::default(), &identity),
+        align(&a, &b, &AlignOptions::default(), None),
+    ] {
+        assert_eq!(
+            al.status,
+            AlignStatus::Rejected,
+            "{:?}",
+            al.hypotheses.first()
+        );
+    }
+    // A wall across the first, seen by both, holds the slide.
+    let (a, b) = (a_view(true), b_view(true));
+    assert_recovered(&a, &b, &identity, "with a wall across");
+}

@@ -39,7 +39,7 @@ pub struct AlignOptions {
     pub coarse_resolution: Option<f64>,
     /// Rotation peaks taken from the Hough spectra (each also tried turned by π). Default 3.
     pub rotation_peaks: usize,
-    /// Local maxima kept per rotation. Default 8.
+    /// Local maxima kept per rotation. Default 12.
     pub hypotheses_per_rotation: usize,
     /// Candidates refined at full resolution. Default 10.
     pub refined: usize,
@@ -53,6 +53,10 @@ pub struct AlignOptions {
     pub min_matched_wall_m: f64,
     /// Least score (m of wall, net of contradictions: see [`Hypothesis::score`]). Default 6.
     pub min_score_m: f64,
+    /// Least matched wall across the transform's least constrained direction (m; see
+    /// [`Hypothesis::constraint_m`]): walls that all run one way cannot fix a slide along them.
+    /// Default 1.
+    pub min_constraint_m: f64,
     /// A second distinct valid transform scoring at least this share of the best makes the pair
     /// ambiguous (not merged). Default 0.75.
     pub ambiguity_ratio: f64,
@@ -63,13 +67,14 @@ impl Default for AlignOptions {
         Self {
             coarse_resolution: None,
             rotation_peaks: 3,
-            hypotheses_per_rotation: 8,
+            hypotheses_per_rotation: 12,
             refined: 10,
             min_acceptance: 0.95,
             min_wall_match: 0.85,
             min_overlap_m2: 2.0,
             min_matched_wall_m: 3.0,
             min_score_m: 6.0,
+            min_constraint_m: 1.0,
             ambiguity_ratio: 0.75,
         }
     }
@@ -100,6 +105,9 @@ pub struct Hypothesis {
     pub matched_wall_m: f64,
     /// Length of wall, of either map, standing in the other's free space (m).
     pub contradicting_wall_m: f64,
+    /// Metres of B's matched wall across the transform's least constrained direction (one
+    /// straight wall: about none, whatever its length; see [`Verifier::constraint_m`]).
+    pub constraint_m: f64,
     /// What ranks hypotheses: metres of shared wall less ten times the metres of contradicting
     /// wall (see [`super::verify`]).
     pub score: f64,
@@ -324,8 +332,8 @@ fn decide(mut hypotheses: Vec<Hypothesis>, options: &AlignOptions) -> Alignment 
             AlignStatus::Rejected,
             match hypotheses.first() {
                 Some(h) => format!(
-                    "no transform passed verification (best: acceptance {:.3}, wall match {:.2}, overlap {:.1} m², matched wall {:.1} m)",
-                    h.acceptance, h.wall_match, h.overlap_m2, h.matched_wall_m
+                    "no transform passed verification (best: acceptance {:.3}, wall match {:.2}, overlap {:.1} m², matched wall {:.1} m, {:.1} m across its weakest direction)",
+                    h.acceptance, h.wall_match, h.overlap_m2, h.matched_wall_m, h.constraint_m
                 ),
                 None => "no candidate transform".into(),
             },
@@ -544,20 +552,24 @@ impl<'a> Pair<'a> {
                 &NO_PRIOR,
             ));
         }
-        let mut ranked: Vec<(f64, Pose2)> = hits
+        // A hit whose maps barely overlap cannot pass however well its walls match (a room
+        // turned out of the other map's view, its one wall on the other's): such hits go last,
+        // or their slides along the wall fill every place.
+        let mut ranked: Vec<(bool, f64, Pose2)> = hits
             .into_iter()
             .map(|hit| {
                 let e = self
                     .coarse_verifier
                     .evidence(&(hit.pose * self.from_centre));
-                (e.net_wall_m(), hit.pose)
+                let overlaps = e.overlap_m2() >= self.options.min_overlap_m2;
+                (overlaps, e.net_wall_m(), hit.pose)
             })
             .collect();
-        ranked.sort_by(|x, y| y.0.total_cmp(&x.0));
+        ranked.sort_by(|x, y| y.0.cmp(&x.0).then(y.1.total_cmp(&x.1)));
         ranked
             .into_iter()
             .take(self.options.refined)
-            .map(|(_, p)| p)
+            .map(|(_, _, p)| p)
             .collect()
     }
 
@@ -576,8 +588,14 @@ impl<'a> Pair<'a> {
             .refiner
             .refine(&self.field_fine, &self.fine_c, &lattice);
         let h = self.judged(&basin);
-        // Most aliases score nothing; the precise pass is for the others.
-        if h.score > 0.0 {
+        // Most aliases score nothing; the precise pass is for the others, and for one whose walls
+        // agree but that the fine field's wider kernel held a degree or two off (its
+        // contradictions cancel its score there; hollow double walls do this).
+        let o = self.options;
+        let agrees = h.acceptance >= o.min_acceptance
+            && h.wall_match >= o.min_wall_match
+            && h.matched_wall_m >= o.min_matched_wall_m;
+        if h.score > 0.0 || agrees {
             self.judged(
                 &self
                     .refiner
@@ -620,11 +638,13 @@ fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hyp
     let wall_match = e.wall_match();
     let overlap_m2 = e.overlap_m2();
     let score = e.net_wall_m().max(0.0);
+    let constraint_m = verifier.constraint_m(transform);
     let valid = acceptance >= options.min_acceptance
         && wall_match >= options.min_wall_match
         && overlap_m2 >= options.min_overlap_m2
         && matched_wall_m >= options.min_matched_wall_m
-        && score >= options.min_score_m;
+        && score >= options.min_score_m
+        && constraint_m >= options.min_constraint_m;
     let (x, y, theta) = xy_theta(transform);
     Hypothesis {
         transform: *transform,
@@ -637,6 +657,7 @@ fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hyp
         wall_match,
         matched_wall_m,
         contradicting_wall_m,
+        constraint_m,
         score,
         valid,
         fit: 0.0,

@@ -5,6 +5,7 @@
 //! peaks of the circular cross-correlation of two maps' spectra are therefore the rotations
 //! (modulo π) worth a translation search.
 
+use crate::numeric::round_i64;
 use nalgebra::Point2;
 
 /// The Hough spectrum of `points` over `bins` directions in [0, π), with ρ bins of `rho_step` m,
@@ -24,7 +25,7 @@ pub fn spectrum(points: &[Point2<f64>], bins: usize, rho_step: f64) -> Vec<f64> 
         let (s, c) = (std::f64::consts::PI * k as f64 / bins as f64).sin_cos();
         histogram.fill(0);
         for p in points {
-            let rho = ((p.x * c + p.y * s) / rho_step).round() as i64 + offset;
+            let rho = round_i64((p.x * c + p.y * s) / rho_step) + offset;
             histogram[rho as usize] += 1;
         }
         *value = histogram.iter().map(|&h| (h as f64) * (h as f64)).sum();

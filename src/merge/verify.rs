@@ -7,8 +7,11 @@
 //! far from any of A's walls, or a wall of A inside B's free space far from B's walls, contradicts
 //! the transform. A true transform leaves almost no contradiction in either direction; an alias of
 //! a symmetric or repetitive map matches many walls too, but puts some of the other map's walls in
-//! the open. Everything is counted in cells of one size and reported in metres, so that the
-//! thresholds hold across resolutions.
+//! the open. Matched walls that all run one way (a corridor, one long wall) hold the transform
+//! across them but not along them, so the evidence also says how much matched wall faces the
+//! least constrained direction (the degeneracy test of point-to-line registration). Everything
+//! is counted in cells of one size and reported in metres, so that the thresholds hold across
+//! resolutions.
 
 use super::acceptance::{Agreement, CellMap};
 use crate::grid::distance::squared_distance_transform;
@@ -82,6 +85,19 @@ struct KnownCell {
     near_wall: bool,
 }
 
+/// A wall cell of B and how it constrains a transform: n nᵀ, with n the normal of the wall
+/// through it (across the major axis of the second moment of the wall cells around it). A lone
+/// cell constrains every direction by half; the trace is always one.
+#[derive(Debug, Clone, Copy)]
+struct WallCell {
+    col: f64,
+    row: f64,
+    normal_moment: [f64; 3],
+}
+
+/// Half-width (cells) of the window a wall cell's direction is estimated over.
+const DIRECTION_RADIUS: i32 = 3;
+
 /// The two maps on grids of one cell size, each with its walls' neighbourhoods.
 pub struct Verifier<'a> {
     a: &'a OccupancyGrid,
@@ -89,6 +105,8 @@ pub struct Verifier<'a> {
     a_states: Vec<CellState>,
     near_a_wall: Vec<bool>,
     b_known: Vec<KnownCell>,
+    /// Built on the first [`Self::constraint_m`]: a search's verifier never asks.
+    b_walls: std::sync::OnceLock<Vec<WallCell>>,
 }
 
 impl<'a> Verifier<'a> {
@@ -122,7 +140,31 @@ impl<'a> Verifier<'a> {
             a_states: a.states(),
             near_a_wall: near_walls(a),
             b_known,
+            b_walls: std::sync::OnceLock::new(),
         }
+    }
+
+    /// Metres of B's wall matched on A's walls under `b_in_a` that constrain the transform in
+    /// its least constrained direction: the smaller eigenvalue of the summed normal moments of
+    /// the matched wall cells. One straight wall, however long, matches along its whole length
+    /// under any slide along it; this is what is left of it across the slide (about nothing).
+    pub fn constraint_m(&self, b_in_a: &Pose2) -> f64 {
+        let map = CellMap::new(self.a.geometry(), self.b.geometry(), b_in_a);
+        let mut sum = [0.0f64; 3];
+        for wall in self.b_walls.get_or_init(|| wall_cells(self.b)) {
+            let Some(ia) = map.index(wall.col, wall.row) else {
+                continue;
+            };
+            if self.a_states[ia] != CellState::Unknown && self.near_a_wall[ia] {
+                for (s, m) in sum.iter_mut().zip(wall.normal_moment) {
+                    *s += m;
+                }
+            }
+        }
+        // The eigenvalues are those of the sum in A's frame: a rotation leaves them.
+        let [xx, xy, yy] = sum;
+        let least = (xx + yy) / 2.0 - ((xx - yy) / 2.0).hypot(xy);
+        least.max(0.0) * self.a.geometry().resolution()
     }
 
     /// The evidence for `b_in_a`, the pose of B's frame in A's frame.
@@ -167,6 +209,49 @@ impl<'a> Verifier<'a> {
         }
         e
     }
+}
+
+/// The wall cells of `map`, each with its normal moment (see [`WallCell`]).
+fn wall_cells(map: &OccupancyGrid) -> Vec<WallCell> {
+    let g = map.geometry();
+    let (w, h) = (g.width() as i32, g.height() as i32);
+    let states = map.states();
+    let occupied = |c: i32, r: i32| {
+        c >= 0 && r >= 0 && c < w && r < h && states[(r * w + c) as usize] == CellState::Occupied
+    };
+    let reach_sq = DIRECTION_RADIUS * DIRECTION_RADIUS;
+    (0..states.len())
+        .filter(|&i| states[i] == CellState::Occupied)
+        .map(|i| {
+            let (col, row) = g.col_row(i);
+            let (c, r) = (col as i32, row as i32);
+            let mut moment = [0.0f64; 3];
+            for dy in -DIRECTION_RADIUS..=DIRECTION_RADIUS {
+                for dx in -DIRECTION_RADIUS..=DIRECTION_RADIUS {
+                    if dx * dx + dy * dy <= reach_sq && occupied(c + dx, r + dy) {
+                        let (x, y) = (dx as f64, dy as f64);
+                        moment[0] += x * x;
+                        moment[1] += x * y;
+                        moment[2] += y * y;
+                    }
+                }
+            }
+            let [xx, xy, yy] = moment;
+            let normal_moment = if xx + yy == 0.0 {
+                [0.5, 0.0, 0.5]
+            } else {
+                // The wall runs along the major axis of the moment; its normal is across.
+                let along = 0.5 * (2.0 * xy).atan2(xx - yy);
+                let (s, c) = along.sin_cos();
+                [s * s, -s * c, c * c]
+            };
+            WallCell {
+                col: col as f64,
+                row: row as f64,
+                normal_moment,
+            }
+        })
+        .collect()
 }
 
 fn near_walls(map: &OccupancyGrid) -> Vec<bool> {
@@ -217,6 +302,45 @@ mod tests {
             })
             .collect();
         OccupancyGrid::from_states(g, &states)
+    }
+
+    /// A 7 × 5 m map at 0.05 m whose walls are the cells where `wall(x, y)` holds (x, y in m),
+    /// free elsewhere.
+    fn drawn(wall: impl Fn(f64, f64) -> bool) -> OccupancyGrid {
+        let res = 0.05;
+        let g = GridGeometry::new(res, pose(0.0, 0.0, 0.0), 140, 100).unwrap();
+        let states: Vec<CellState> = (0..g.len())
+            .map(|i| {
+                let (c, r) = g.col_row(i);
+                if wall((c as f64 + 0.5) * res, (r as f64 + 0.5) * res) {
+                    CellState::Occupied
+                } else {
+                    CellState::Free
+                }
+            })
+            .collect();
+        OccupancyGrid::from_states(g, &states)
+    }
+
+    #[test]
+    fn one_straight_wall_constrains_nothing_across_its_slide_and_a_corner_does() {
+        let on = |v: f64, at: f64| (v - at).abs() < 0.025;
+        // A wall 6 m long, at a slant: it matches along its length under any slide along it.
+        let slant = drawn(|x, y| on(y, 1.0 + 0.4 * x) && (0.5..6.5).contains(&x));
+        let v = Verifier::new(&slant, &slant);
+        for slide in [0.0, 0.5, 1.0] {
+            let along = pose(slide, 0.4 * slide, 0.0);
+            let e = v.evidence(&along);
+            let c = v.constraint_m(&along);
+            assert!(e.matched_wall_m() > 4.0, "slide {slide}: {e:?}");
+            assert!(c < 0.3, "slide {slide}: {c} m across");
+        }
+        // An L of 4 m and 2 m: the short leg holds the slide along the long one.
+        let corner = drawn(|x, y| {
+            on(y, 1.0) && (1.0..5.0).contains(&x) || on(x, 1.0) && (1.0..3.0).contains(&y)
+        });
+        let c = Verifier::new(&corner, &corner).constraint_m(&pose(0.0, 0.0, 0.0));
+        assert!((1.6..2.2).contains(&c), "{c} m across");
     }
 
     #[test]

@@ -158,11 +158,7 @@ impl CorrelativeMatcher {
             (-0.5 * (x * x + y * y)).exp() as f32
         };
         let score_at = |rot: usize, k: usize, dx: i32, dy: i32| -> (f32, f32) {
-            let fit = scans[rot]
-                .iter()
-                .map(|&(c, r)| field.bound(k, c + dx, r + dy))
-                .sum::<f32>()
-                / n;
+            let fit = field.bound_sum(k, &scans[rot], dx, dy) / n;
             (
                 fit * rotation_prior[rot] * translation_prior(k, dx, dy),
                 fit,

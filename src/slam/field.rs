@@ -8,6 +8,7 @@
 //! rebuild, which the SLAM front end asks for every few scans.
 
 use crate::grid::{CellState, GridGeometry, OccupancyGrid};
+use crate::numeric::floor_i32;
 
 /// A likelihood field over a map's geometry, with its max pyramid.
 #[derive(Debug, Clone)]
@@ -273,13 +274,48 @@ impl LikelihoodField {
         m
     }
 
+    /// The sum of [`Self::bound`] at level `k` over `cells` shifted by (dx, dy): the inner loop of
+    /// the branch-and-bound search, with the level looked up once instead of per cell.
+    pub fn bound_sum(&self, k: usize, cells: &[(i32, i32)], dx: i32, dy: i32) -> f32 {
+        let (level, pad) = match (k, &self.sliding) {
+            (0, _) => (&self.levels[0], 0),
+            (_, Some(levels)) => (&levels[k], (1i32 << k) - 1),
+            (_, None) => {
+                return cells
+                    .iter()
+                    .map(|&(c, r)| self.bound(k, c + dx, r + dy))
+                    .sum();
+            }
+        };
+        let (width, height) = (level.width as u32, level.height as u32);
+        let (sx, sy) = (dx + pad, dy + pad);
+        let value = |&(c, r): &(i32, i32)| {
+            // Negative coordinates wrap to large unsigned ones: one comparison per axis.
+            let (i, j) = ((c + sx) as u32, (r + sy) as u32);
+            if i < width && j < height {
+                level.values[j as usize * level.width + i as usize]
+            } else {
+                0.0
+            }
+        };
+        // Four running sums: one chain of additions waits on each add's latency.
+        let mut sums = [0.0f32; 4];
+        let mut quads = cells.chunks_exact(4);
+        for quad in &mut quads {
+            for (sum, cell) in sums.iter_mut().zip(quad) {
+                *sum += value(cell);
+            }
+        }
+        let rest: f32 = quads.remainder().iter().map(value).sum();
+        (sums[0] + sums[1]) + (sums[2] + sums[3]) + rest
+    }
+
     /// The field interpolated bilinearly between cell centres at continuous cell coordinates
     /// (the cell (c, r) spans [c, c + 1) × [r, r + 1)), with its gradient per cell.
     pub fn interpolate(&self, u: f64, v: f64) -> (f64, f64, f64) {
         let (x, y) = (u - 0.5, v - 0.5);
-        let (x0, y0) = (x.floor(), y.floor());
-        let (fx, fy) = (x - x0, y - y0);
-        let (c, r) = (x0 as i32, y0 as i32);
+        let (c, r) = (floor_i32(x), floor_i32(y));
+        let (fx, fy) = (x - f64::from(c), y - f64::from(r));
         let v00 = self.at(c, r) as f64;
         let v10 = self.at(c + 1, r) as f64;
         let v01 = self.at(c, r + 1) as f64;
