@@ -575,3 +575,30 @@ fn walls_that_all_run_one_way_do_not_hold_a_slide_along_them() {
     let (a, b) = (a_view(true), b_view(true));
     assert_recovered(&a, &b, &identity, "with a wall across");
 }
+
+#[test]
+fn a_transform_known_from_elsewhere_is_refined_onto_the_walls_and_judged() {
+    use mrmap::merge::align::refine_at;
+    let Some(cave) = cave() else {
+        return;
+    };
+    let fa = pose(2.0, 2.0, 0.3);
+    let fb = pose(7.0, 8.0, 1.0) * pose(-4.0, -4.0, 0.0);
+    let (a, b, truth) = pair(&cave, fa, fb, (8.0, 8.0), 0.05, 0.05, 3);
+    let (tx, ty, tt) = xy_theta(&truth);
+    for (dx, dy, dth) in [(0.0, 0.0, 0.0), (0.06, -0.04, 0.6), (-0.05, 0.05, -0.5)] {
+        let guess = truth * pose(dx, dy, f64::to_radians(dth));
+        let h = refine_at(&a, &b, &AlignOptions::default(), &guess).unwrap();
+        assert!(h.valid, "from {dx}, {dy}, {dth}°: {h:?}");
+        let rot = angle_distance(h.theta, tt).to_degrees();
+        let trans = (h.x - tx).hypot(h.y - ty);
+        assert!(
+            rot < 0.3 && trans < 0.05,
+            "from {dx}, {dy}, {dth}°: {rot:.2}°, {trans:.3} m"
+        );
+    }
+    // Half a metre off is outside the refinement's reach, and the maps say so.
+    let far = truth * pose(0.5, 0.0, 0.0);
+    let h = refine_at(&a, &b, &AlignOptions::default(), &far).unwrap();
+    assert!(!h.valid, "{h:?}");
+}

@@ -279,6 +279,28 @@ pub fn align_near(
     align_searching(a, b, options, Some(*guess), false)
 }
 
+/// `transform` (pose of B's frame in A's frame) refined by Gauss–Newton on the finer input's cells
+/// alone and verified: what the two maps say of a transform known from elsewhere (the harness's
+/// judge of its answers). `None` when a map has almost no walls.
+pub fn refine_at(
+    a: &OccupancyGrid,
+    b: &OccupancyGrid,
+    options: &AlignOptions,
+    transform: &Pose2,
+) -> Option<Hypothesis> {
+    let (a, b) = (&a.cropped(1), &b.cropped(1));
+    let grids = Grids::new(a, b, options);
+    let pair = Pair::new(a, b, &grids, options, false)?;
+    let start = transform * pair.to_centre;
+    Some(
+        pair.judged(
+            &pair
+                .refiner
+                .refine(&pair.field_native, &pair.native_c, &start),
+        ),
+    )
+}
+
 fn align_searching(
     a: &OccupancyGrid,
     b: &OccupancyGrid,

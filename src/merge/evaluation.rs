@@ -8,7 +8,7 @@
 //! the second view's area that lies inside the first. Pairs of different places take their views
 //! from two different maps, or from two disjoint parts of one map; they must be refused.
 
-use super::align::{AlignOptions, AlignStatus, Hypothesis, align, align_near};
+use super::align::{AlignOptions, AlignStatus, Hypothesis, align, align_near, refine_at};
 use crate::grid::resample::PlacedGrid;
 use crate::grid::{CellState, GridGeometry, OccupancyGrid};
 use crate::pose::{Pose2, angle_distance, pose, xy_theta};
@@ -85,7 +85,8 @@ pub struct CaseResult {
     pub truth_hypothesis: Option<super::align::Hypothesis>,
     /// The figures of the second hypothesis.
     pub second: Option<super::align::Hypothesis>,
-    /// The truth's own figures: the answer refined and verified as the aligner would (not timed).
+    /// The truth's own figures: the answer refined (from itself, and by a search around it) and
+    /// verified as the aligner would (not timed).
     pub truth_fit: Option<Hypothesis>,
     /// A valid hypothesis far from the answer fits the maps at least as well as the answer does
     /// (scores at least the truth's): no method that reads only the two maps can prefer the
@@ -335,11 +336,18 @@ pub fn run_case(case: &Case, options: &AlignOptions) -> CaseResult {
         })
     };
     let truth_rank = alignment.hypotheses.iter().position(close);
+    // The answer refined from itself and from a search around it, whichever fits better: the
+    // search can leave a small overlap's answer for a neighbouring optimum of the coarse field.
     let truth_fit = case.truth.and_then(|t| {
-        align_near(&case.a, &case.b, options, &t)
+        let searched = align_near(&case.a, &case.b, options, &t)
             .hypotheses
             .into_iter()
-            .find(|h| close(h))
+            .find(|h| close(h));
+        let direct = refine_at(&case.a, &case.b, options, &t).filter(|h| close(h));
+        searched
+            .into_iter()
+            .chain(direct)
+            .max_by(|x, y| x.valid.cmp(&y.valid).then(x.score.total_cmp(&y.score)))
     });
     let indistinguishable = truth_fit.is_some_and(|t| {
         alignment
