@@ -1,10 +1,12 @@
 //! Map alignment speed: two robots' SLAM maps of the shipped scenarios, as `mrmap run` writes
 //! them (544 × 544 at 0.04 m from classroom-three, 1248 × 1248 at 0.02 m from arena1-two), aligned
-//! from scratch. The baseline of the group is the 544-cell pair.
+//! from scratch. The baseline of the group is the 544-cell pair. The `rounding` group weighs the
+//! hot loops' floor and round (`mrmap::numeric`) against the standard library's, its baseline.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use mrmap::grid::OccupancyGrid;
 use mrmap::merge::{AlignOptions, align};
+use mrmap::numeric::{floor_i32, round_i64};
 use mrmap::run::{RunOptions, run};
 use mrmap::scenario::builtin;
 use std::hint::black_box;
@@ -46,5 +48,46 @@ fn alignment(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, alignment);
+fn rounding(c: &mut Criterion) {
+    let mut group = c.benchmark_group("rounding");
+    // Cell coordinates as the Hough binning and the field interpolation see them.
+    let values: Vec<f64> = (0..4096)
+        .map(|i| (i as f64 * 0.618_034).fract() * 600.0 - 50.0)
+        .collect();
+    group.bench_function("std_floor", |bench| {
+        bench.iter(|| {
+            black_box(&values)
+                .iter()
+                .map(|&x| x.floor() as i32)
+                .sum::<i32>()
+        })
+    });
+    group.bench_function("floor_i32", |bench| {
+        bench.iter(|| {
+            black_box(&values)
+                .iter()
+                .map(|&x| floor_i32(x))
+                .sum::<i32>()
+        })
+    });
+    group.bench_function("std_round", |bench| {
+        bench.iter(|| {
+            black_box(&values)
+                .iter()
+                .map(|&x| x.round() as i64)
+                .sum::<i64>()
+        })
+    });
+    group.bench_function("round_i64", |bench| {
+        bench.iter(|| {
+            black_box(&values)
+                .iter()
+                .map(|&x| round_i64(x))
+                .sum::<i64>()
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, alignment, rounding);
 criterion_main!(benches);
