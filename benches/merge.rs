@@ -54,38 +54,23 @@ fn rounding(c: &mut Criterion) {
     let values: Vec<f64> = (0..4096)
         .map(|i| (i as f64 * 0.618_034).fract() * 600.0 - 50.0)
         .collect();
-    group.bench_function("std_floor", |bench| {
-        bench.iter(|| {
-            black_box(&values)
-                .iter()
-                .map(|&x| x.floor() as i32)
-                .sum::<i32>()
-        })
+    // Generic, not a function pointer: each variant is inlined into its loop as in the code.
+    fn time(
+        group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+        values: &[f64],
+        name: &str,
+        round: impl Fn(f64) -> i64,
+    ) {
+        group.bench_function(name, |bench| {
+            bench.iter(|| black_box(values).iter().map(|&x| round(x)).sum::<i64>())
+        });
+    }
+    time(&mut group, &values, "std_floor", |x| x.floor() as i64);
+    time(&mut group, &values, "floor_i32", |x| {
+        i64::from(floor_i32(x))
     });
-    group.bench_function("floor_i32", |bench| {
-        bench.iter(|| {
-            black_box(&values)
-                .iter()
-                .map(|&x| floor_i32(x))
-                .sum::<i32>()
-        })
-    });
-    group.bench_function("std_round", |bench| {
-        bench.iter(|| {
-            black_box(&values)
-                .iter()
-                .map(|&x| x.round() as i64)
-                .sum::<i64>()
-        })
-    });
-    group.bench_function("round_i64", |bench| {
-        bench.iter(|| {
-            black_box(&values)
-                .iter()
-                .map(|&x| round_i64(x))
-                .sum::<i64>()
-        })
-    });
+    time(&mut group, &values, "std_round", |x| x.round() as i64);
+    time(&mut group, &values, "round_i64", round_i64);
     group.finish();
 }
 

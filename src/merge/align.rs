@@ -291,14 +291,7 @@ pub fn refine_at(
     let (a, b) = (&a.cropped(1), &b.cropped(1));
     let grids = Grids::new(a, b, options);
     let pair = Pair::new(a, b, &grids, options, false)?;
-    let start = transform * pair.to_centre;
-    Some(
-        pair.judged(
-            &pair
-                .refiner
-                .refine(&pair.field_native, &pair.native_c, &start),
-        ),
-    )
+    Some(pair.precise(&(transform * pair.to_centre)))
 }
 
 fn align_searching(
@@ -544,9 +537,9 @@ impl<'a> Pair<'a> {
 
     /// Starting poses worth refining, best first: in a global search, the best few distinct
     /// translations of each rotation (and of the hint's) by branch and bound on the coarse field;
-    /// the best near `hint`; all ranked by their two-way evidence on the coarse grids. The coarse
-    /// field only sees B's walls; an alias that puts A's walls in B's open space scores as well
-    /// there.
+    /// the best near `hint`; all ranked by their two-way evidence on the coarse grids, those that
+    /// overlap too little last. The coarse field only sees B's walls; an alias that puts A's walls
+    /// in B's open space scores as well there.
     fn candidates(&self, hint: Option<Pose2>) -> Vec<Pose2> {
         let global = matcher(self.reach, BIN / 2.0);
         let separation = (1.0 / self.grids.coarse).ceil() as i32;
@@ -618,11 +611,7 @@ impl<'a> Pair<'a> {
             && h.wall_match >= o.min_wall_match
             && h.matched_wall_m >= o.min_matched_wall_m;
         if h.score > 0.0 || agrees {
-            self.judged(
-                &self
-                    .refiner
-                    .refine(&self.field_native, &self.native_c, &basin),
-            )
+            self.precise(&basin)
         } else {
             h
         }
@@ -636,10 +625,16 @@ impl<'a> Pair<'a> {
         let on_lattice = matcher(2.0 * self.grids.fine, NATIVE_LOCAL_BINS * BIN)
             .best_match(&self.field_native, &self.native_search_c, &start, &NO_PRIOR)
             .map_or(start, |m| m.pose);
+        self.precise(&on_lattice)
+    }
+
+    /// Gauss–Newton from `start` (a pose of B's centre frame) on the finer input's cells with the
+    /// narrow kernel, judged.
+    fn precise(&self, start: &Pose2) -> Hypothesis {
         self.judged(
             &self
                 .refiner
-                .refine(&self.field_native, &self.native_c, &on_lattice),
+                .refine(&self.field_native, &self.native_c, start),
         )
     }
 
