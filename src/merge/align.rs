@@ -12,7 +12,8 @@
 //!    can be that far off the rotation of a small overlap), a narrow one and Gauss–Newton on a
 //!    field at the coarser input's resolution, and, for those the evidence does not rule out,
 //!    Gauss–Newton once more on the finer input's cells with a narrow kernel (sub-cell,
-//!    sub-degree). The accepted one gets a last search a few degrees wide on those cells.
+//!    sub-degree). A start the coarse optimum led far astray is also refined from where it was.
+//!    The accepted one gets a last search a few degrees wide on those cells.
 //! 5. Verification on the grids at the coarser input's cell size: walls of either map confirmed
 //!    by the other within a cell (or 5 cm), walls standing in the other's free space, the overlap
 //!    area, and the Birk & Carpin acceptance index. Thresholds are areas and lengths in metres, so
@@ -237,6 +238,12 @@ const PEAK_SEPARATION_BINS: usize = 5;
 const NATIVE_LOCAL_BINS: f64 = 2.5;
 /// Half-width (spectrum bins of 1°) of the local search on the coarse field.
 const COARSE_LOCAL_BINS: f64 = 3.0;
+/// How far the coarse field's local optimum must lie from a start (spectrum bins of 1°, coarse
+/// cells) for the start to be settled as well when the optimum fails. On design seeds 1-8 of the
+/// harness the outcomes equal those of settling every failed start; on seed 3 alone, run twice,
+/// the harness took 12 % longer than without the second settling, against 27 % for every start.
+const FAR_TURN_BINS: f64 = 0.75;
+const FAR_SHIFT_CELLS: f64 = 1.5;
 /// What a wall point of B costs where A knows free space, against 1 for a point on A's wall.
 const FREE_PENALTY: f32 = 0.5;
 /// How far from A's walls (kernel widths, i.e. coarse cells) a point of B on A's free space
@@ -589,16 +596,37 @@ impl<'a> Pair<'a> {
     }
 
     /// The hypothesis refined from `start`: a local search on the coarse field, wide in angle (the
-    /// spectra's peaks can be a few degrees off the rotation of a small overlap), a narrow one on
-    /// the fine field, Gauss–Newton there, and, unless the evidence already rules it out,
-    /// Gauss–Newton on the finer input's cells with a narrow kernel (sub-cell, sub-degree).
+    /// spectra's peaks can be a few degrees off the rotation of a small overlap), then
+    /// [`Self::settled`] from its optimum. That optimum can also lie a few degrees from a right
+    /// start (hollow double walls in a small overlap); when it moved that far and does not pass,
+    /// the start itself is settled too, and the better kept.
     fn refine(&self, start: &Pose2) -> Hypothesis {
         let widened = matcher(2.0 * self.grids.coarse, COARSE_LOCAL_BINS * BIN)
             .best_match(&self.field_coarse, &self.search_c, start, &NO_PRIOR)
             .map_or(*start, |m| m.pose);
+        let h = self.settled(&widened);
+        let (x0, y0, t0) = xy_theta(start);
+        let (x1, y1, t1) = xy_theta(&widened);
+        let moved = angle_distance(t0, t1) > FAR_TURN_BINS * BIN
+            || (x1 - x0).hypot(y1 - y0) > FAR_SHIFT_CELLS * self.grids.coarse;
+        if h.valid || !moved {
+            return h;
+        }
+        let unmoved = self.settled(start);
+        if (unmoved.valid, unmoved.score) > (h.valid, h.score) {
+            unmoved
+        } else {
+            h
+        }
+    }
+
+    /// The hypothesis settled from `start`: a narrow search on the fine field, Gauss–Newton
+    /// there, and, unless the evidence already rules it out, Gauss–Newton on the finer input's
+    /// cells with a narrow kernel (sub-cell, sub-degree).
+    fn settled(&self, start: &Pose2) -> Hypothesis {
         let lattice = matcher(2.0 * self.grids.coarse, BIN)
-            .best_match(&self.field_fine, &self.fine_c, &widened, &NO_PRIOR)
-            .map_or(widened, |m| m.pose);
+            .best_match(&self.field_fine, &self.fine_c, start, &NO_PRIOR)
+            .map_or(*start, |m| m.pose);
         let basin = self
             .refiner
             .refine(&self.field_fine, &self.fine_c, &lattice);
