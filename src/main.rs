@@ -396,9 +396,12 @@ fn evaluate_merge(
             r.outcome == mrmap::merge::evaluation::Outcome::WrongMerge && r.indistinguishable
         })
         .count();
+    let near = results.iter().filter(|r| r.near_miss).count();
     println!(
-        "{} cases, {wrong} wrong merges ({excusable} of them onto a transform that fits the maps at least as well as the answer)",
-        results.len()
+        "{} cases, {wrong} wrong merges ({excusable} of them onto a transform that fits the maps at least as well as the answer; {near} in the right place but beyond 1° or 3 cells, within {}° and {} cells)",
+        results.len(),
+        mrmap::merge::evaluation::NEAR_MISS_DEG,
+        mrmap::merge::evaluation::NEAR_MISS_CELLS
     );
     println!(
         "indist.: another transform fits the two maps at least as well as the answer; rate*: success share of the other cases"

@@ -1,6 +1,7 @@
 //! The merge engine end to end: known transforms recovered from views cut out of maps (any
 //! rotation, different resolutions, a curved non-Manhattan world), pairs of different places
-//! refused, a chain of three maps, and `mrmap merge`'s exit codes and errors.
+//! refused, a chain of three maps, `mrmap merge`'s exit codes and errors, and the harness
+//! command's report.
 
 mod testenv;
 
@@ -601,4 +602,65 @@ fn a_transform_known_from_elsewhere_is_refined_onto_the_walls_and_judged() {
     let far = truth * pose(0.5, 0.0, 0.0);
     let h = refine_at(&a, &b, &AlignOptions::default(), &far).unwrap();
     assert!(!h.valid, "{h:?}");
+}
+
+#[test]
+fn the_harness_command_reports_every_case_and_counts_imprecise_merges_apart() {
+    let env = TestEnv::new();
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/maps");
+    let data = data.to_string_lossy().into_owned();
+    let mut args = vec!["evaluate-merge", "--per-band", "1", "--different", "2"];
+    args.extend(["--seed", "2", "--json", "eval.json"]);
+    if Path::new(&data).is_dir() {
+        args.extend(["--data", data.as_str()]);
+    }
+    let r = env.run(&args);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    let line = r
+        .stdout
+        .lines()
+        .find(|l| l.contains(" cases, "))
+        .unwrap_or_else(|| panic!("no summary line in {}", r.stdout));
+    let numbers: Vec<usize> = line
+        .split(|c: char| !c.is_ascii_digit())
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    let (cases, wrong, near) = (numbers[0], numbers[1], numbers[3]);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(env.path().join("eval.json")).unwrap())
+            .unwrap();
+    let all = report["cases"].as_array().unwrap();
+    assert_eq!(all.len(), cases, "{line}");
+    let outcome = |c: &serde_json::Value| c["outcome"].as_str().unwrap().to_string();
+    assert_eq!(
+        all.iter().filter(|c| outcome(c) == "wrong_merge").count(),
+        wrong
+    );
+    let imprecise: Vec<_> = all.iter().filter(|c| c["near_miss"] == true).collect();
+    assert_eq!(imprecise.len(), near, "{line}");
+    for c in &all[..] {
+        let merged_off = |deg: f64, cells: f64| {
+            c["rotation_error_deg"].as_f64().is_some_and(|r| r <= deg)
+                && c["translation_error_cells"]
+                    .as_f64()
+                    .is_some_and(|t| t <= cells)
+        };
+        let expected = outcome(c) == "wrong_merge" && merged_off(5.0, 10.0);
+        assert_eq!(c["near_miss"] == true, expected, "{c}");
+        if outcome(c) == "success" {
+            assert!(merged_off(1.0, 3.0), "{c}");
+        }
+    }
+    let bands: Vec<&str> = report["summary"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| b["band"].as_str().unwrap())
+        .collect();
+    assert!(bands.iter().any(|b| b.starts_with("20-40%")), "{bands:?}");
+    assert!(bands.iter().any(|b| b.starts_with("different places")));
+
+    let r = env.run(&["evaluate-merge", "--data", "no/such/folder"]);
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    assert!(r.stderr.contains("no/such/folder"), "{}", r.stderr);
 }

@@ -92,7 +92,16 @@ pub struct CaseResult {
     /// (scores at least the truth's): no method that reads only the two maps can prefer the
     /// answer, and refusing is the right outcome.
     pub indistinguishable: bool,
+    /// A wrong merge in the right place: beyond the tolerance, but within [`NEAR_MISS_DEG`] and
+    /// [`NEAR_MISS_CELLS`] of the answer (an imprecise merge, not an alias).
+    pub near_miss: bool,
 }
+
+/// Rotation error (degrees) within which a wrong merge counts as in the right place.
+pub const NEAR_MISS_DEG: f64 = 5.0;
+/// Translation error (cells of the coarser view) within which a wrong merge counts as in the
+/// right place.
+pub const NEAR_MISS_CELLS: f64 = 10.0;
 
 /// Counts per band.
 #[derive(Debug, Clone, Serialize, Default)]
@@ -369,6 +378,9 @@ pub fn run_case(case: &Case, options: &AlignOptions) -> CaseResult {
         status: alignment.status,
         rotation_error_deg: rot,
         translation_error_cells: trans,
+        near_miss: outcome == Outcome::WrongMerge
+            && rot.is_some_and(|r| r <= NEAR_MISS_DEG)
+            && trans.is_some_and(|t| t <= NEAR_MISS_CELLS),
         millis,
     }
 }
