@@ -329,7 +329,7 @@ fn evaluate_merge(
     options: &mrmap::merge::AlignOptions,
 ) -> anyhow::Result<()> {
     use mrmap::merge::evaluation::{
-        cases, run_case, standard_sources, summarise, summarise_sources,
+        self, Outcome, cases, run_case, standard_sources, summarise, summarise_sources,
     };
     let data = data.or_else(|| {
         let d = PathBuf::from("../shared/data/maps");
@@ -388,20 +388,20 @@ fn evaluate_merge(
     }
     let wrong = results
         .iter()
-        .filter(|r| r.outcome == mrmap::merge::evaluation::Outcome::WrongMerge)
+        .filter(|r| r.outcome == Outcome::WrongMerge)
         .count();
     let excusable = results
         .iter()
-        .filter(|r| {
-            r.outcome == mrmap::merge::evaluation::Outcome::WrongMerge && r.indistinguishable
-        })
+        .filter(|r| r.outcome == Outcome::WrongMerge && r.indistinguishable)
         .count();
     let near = results.iter().filter(|r| r.near_miss).count();
     println!(
-        "{} cases, {wrong} wrong merges ({excusable} of them onto a transform that fits the maps at least as well as the answer; {near} in the right place but beyond 1° or 3 cells, within {}° and {} cells)",
+        "{} cases, {wrong} wrong merges ({excusable} of them onto a transform that fits the maps at least as well as the answer; {near} in the right place but beyond {}° or {} cells, within {}° and {} cells)",
         results.len(),
-        mrmap::merge::evaluation::NEAR_MISS_DEG,
-        mrmap::merge::evaluation::NEAR_MISS_CELLS
+        evaluation::SUCCESS_DEG,
+        evaluation::SUCCESS_CELLS,
+        evaluation::NEAR_MISS_DEG,
+        evaluation::NEAR_MISS_CELLS
     );
     println!(
         "indist.: another transform fits the two maps at least as well as the answer; rate*: success share of the other cases"

@@ -50,7 +50,7 @@ pub struct Case {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Outcome {
-    /// Merged within 1° and 3 cells of the answer.
+    /// Merged within [`SUCCESS_DEG`] and [`SUCCESS_CELLS`] of the answer.
     Success,
     /// Merged, but wrong (or merged a pair of different places).
     WrongMerge,
@@ -97,6 +97,10 @@ pub struct CaseResult {
     pub near_miss: bool,
 }
 
+/// Rotation error (degrees) within which a merge is a success.
+pub const SUCCESS_DEG: f64 = 1.0;
+/// Translation error (cells of the coarser view) within which a merge is a success.
+pub const SUCCESS_CELLS: f64 = 3.0;
 /// Rotation error (degrees) within which a wrong merge counts as in the right place.
 pub const NEAR_MISS_DEG: f64 = 5.0;
 /// Translation error (cells of the coarser view) within which a wrong merge counts as in the
@@ -323,7 +327,7 @@ pub fn run_case(case: &Case, options: &AlignOptions) -> CaseResult {
             let (tx, ty, tt) = xy_theta(&truth);
             let rot = angle_distance(ft, tt).to_degrees();
             let trans = (fx - tx).hypot(fy - ty) / cell;
-            let ok = rot <= 1.0 && trans <= 3.0;
+            let ok = rot <= SUCCESS_DEG && trans <= SUCCESS_CELLS;
             (
                 if ok {
                     Outcome::Success
@@ -340,8 +344,8 @@ pub fn run_case(case: &Case, options: &AlignOptions) -> CaseResult {
     let close = |h: &super::align::Hypothesis| {
         case.truth.is_some_and(|t| {
             let (tx, ty, tt) = xy_theta(&t);
-            angle_distance(h.theta, tt).to_degrees() <= 1.0
-                && (h.x - tx).hypot(h.y - ty) <= 3.0 * cell
+            angle_distance(h.theta, tt).to_degrees() <= SUCCESS_DEG
+                && (h.x - tx).hypot(h.y - ty) <= SUCCESS_CELLS * cell
         })
     };
     let truth_rank = alignment.hypotheses.iter().position(close);
