@@ -17,8 +17,12 @@ fn staging_name(path: &Path, tag: &str) -> PathBuf {
     parent.join(format!(".{name}.{tag}-{}", std::process::id()))
 }
 
-/// Writes `bytes` to `path` through a temporary file in the same directory and a rename.
+/// Writes `bytes` to `path` through a temporary file in the same directory and a rename; a
+/// missing parent directory is created first (as `--out` directories are).
 pub fn write_file_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| Error::output(parent, e))?;
+    }
     let tmp = staging_name(path, "tmp");
     std::fs::write(&tmp, bytes)
         .and_then(|_| std::fs::rename(&tmp, path))
@@ -117,6 +121,25 @@ impl Drop for StagedDir {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_file_is_written_whole_into_folders_made_for_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a/b/report.json");
+        write_json(&path, &serde_json::json!({ "k": 1 })).unwrap();
+        assert_eq!(
+            std::fs::read_to_string(&path).unwrap(),
+            "{\n  \"k\": 1\n}\n"
+        );
+        let names: Vec<_> = std::fs::read_dir(path.parent().unwrap())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, ["report.json"], "no temporary file left");
+        let blocked = dir.path().join("a/b/report.json/inside.json");
+        let e = write_file_atomically(&blocked, b"x").unwrap_err();
+        assert!(e.to_string().contains("report.json"), "{e}");
+    }
 
     #[test]
     fn staged_dir_appears_only_on_commit() {

@@ -391,11 +391,6 @@ pub fn merge_files(files: &[PathBuf], opts: &MergeOptions) -> Result<MergeReport
         },
         merged,
     };
-    for path in std::iter::once(&opts.out).chain(opts.json.iter()) {
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(|e| Error::output(dir, e))?;
-        }
-    }
     MapServerMap::from_occupancy(&fused).save(&opts.out, None)?;
     if let Some(json) = &opts.json {
         write_json(json, &report)?;
