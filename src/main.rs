@@ -331,6 +331,13 @@ fn evaluate_merge(
     use mrmap::merge::evaluation::{
         self, Outcome, cases, run_case, standard_sources, summarise, summarise_sources,
     };
+    if per_band == 0 && different == 0 {
+        return Err(mrmap::Error::bad_input(
+            "--per-band, --different",
+            "both 0: no case to measure",
+        )
+        .into());
+    }
     let data = data.or_else(|| {
         let d = PathBuf::from("../shared/data/maps");
         d.is_dir().then_some(d)

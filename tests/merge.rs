@@ -663,4 +663,8 @@ fn the_harness_command_reports_every_case_and_counts_imprecise_merges_apart() {
     let r = env.run(&["evaluate-merge", "--data", "no/such/folder"]);
     assert_eq!(r.code, 2, "{}", r.stderr);
     assert!(r.stderr.contains("no/such/folder"), "{}", r.stderr);
+    let r = env.run(&["evaluate-merge", "--per-band", "0", "--different", "0"]);
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    assert!(r.stderr.contains("no case to measure"), "{}", r.stderr);
+    assert!(r.stdout.is_empty(), "{}", r.stdout);
 }
