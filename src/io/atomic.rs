@@ -5,22 +5,24 @@
 use crate::error::{Error, Result};
 use std::path::{Path, PathBuf};
 
+/// The folder `path` names, if it names one (`out.json` names none: the working directory).
+fn parent_dir(path: &Path) -> Option<&Path> {
+    path.parent().filter(|p| !p.as_os_str().is_empty())
+}
+
 fn staging_name(path: &Path, tag: &str) -> PathBuf {
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "out".into());
-    let parent = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
+    let parent = parent_dir(path).unwrap_or(Path::new("."));
     parent.join(format!(".{name}.{tag}-{}", std::process::id()))
 }
 
 /// Writes `bytes` to `path` through a temporary file in the same directory and a rename; a
 /// missing parent directory is created first (as `--out` directories are).
 pub fn write_file_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
-    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+    if let Some(parent) = parent_dir(path) {
         std::fs::create_dir_all(parent).map_err(|e| Error::output(parent, e))?;
     }
     let tmp = staging_name(path, "tmp");

@@ -321,33 +321,27 @@ pub fn run_case(case: &Case, options: &AlignOptions) -> CaseResult {
         .resolution()
         .max(case.b.geometry().resolution());
     let scale = case.b.geometry().resolution() / case.a.geometry().resolution();
-    let (outcome, rot, trans) = match (alignment.status, alignment.transform(), case.truth) {
-        (AlignStatus::Aligned, Some(found), Some(truth)) => {
-            let (fx, fy, ft) = xy_theta(&found);
+    // Rotation (degrees) and translation (cells) from the answer, for a case that has one.
+    let errors = |found: &Pose2| {
+        case.truth.map(|truth| {
+            let (fx, fy, ft) = xy_theta(found);
             let (tx, ty, tt) = xy_theta(&truth);
-            let rot = angle_distance(ft, tt).to_degrees();
-            let trans = (fx - tx).hypot(fy - ty) / cell;
-            let ok = rot <= SUCCESS_DEG && trans <= SUCCESS_CELLS;
             (
-                if ok {
-                    Outcome::Success
-                } else {
-                    Outcome::WrongMerge
-                },
-                Some(rot),
-                Some(trans),
+                angle_distance(ft, tt).to_degrees(),
+                (fx - tx).hypot(fy - ty) / cell,
             )
-        }
-        (AlignStatus::Aligned, _, None) => (Outcome::WrongMerge, None, None),
-        _ => (Outcome::Refused, None, None),
-    };
-    let close = |h: &super::align::Hypothesis| {
-        case.truth.is_some_and(|t| {
-            let (tx, ty, tt) = xy_theta(&t);
-            angle_distance(h.theta, tt).to_degrees() <= SUCCESS_DEG
-                && (h.x - tx).hypot(h.y - ty) <= SUCCESS_CELLS * cell
         })
     };
+    let succeeds = |(rot, trans): (f64, f64)| rot <= SUCCESS_DEG && trans <= SUCCESS_CELLS;
+    let (outcome, rot, trans) = match (alignment.status, alignment.transform()) {
+        (AlignStatus::Aligned, Some(found)) => match errors(&found) {
+            Some(e) if succeeds(e) => (Outcome::Success, Some(e.0), Some(e.1)),
+            Some(e) => (Outcome::WrongMerge, Some(e.0), Some(e.1)),
+            None => (Outcome::WrongMerge, None, None),
+        },
+        _ => (Outcome::Refused, None, None),
+    };
+    let close = |h: &super::align::Hypothesis| errors(&h.transform).is_some_and(succeeds);
     let truth_rank = alignment.hypotheses.iter().position(close);
     // The answer refined from itself and from a search around it, whichever fits better: the
     // search can leave a small overlap's answer for a neighbouring optimum of the coarse field.
