@@ -124,6 +124,22 @@ pub enum Command {
         /// ambiguous (not merged); lower is more cautious in repetitive buildings. In (0, 1].
         #[arg(long, default_value_t = mrmap::merge::AlignOptions::default().ambiguity_ratio)]
         ambiguity_ratio: f64,
+        /// Compare the maps' walls rigidly, cell for cell, without the drift tolerance (the
+        /// engine before it, for comparison).
+        #[arg(long)]
+        rigid: bool,
+        /// Measure on real partial maps instead: each CARMEN log of this folder (e.g.
+        /// ../shared/data/laser) cut into 3-4 pieces, each mapped by its own SLAM run.
+        #[arg(long)]
+        logs: Option<PathBuf>,
+        /// With --logs: the odometry noise of every piece (a1,a2,a3,a4); default a quarter of
+        /// 0.05,0.01,0.05,0.01.
+        #[arg(long, value_name = "A1,A2,A3,A4")]
+        odom_noise: Option<String>,
+        /// With --logs: write every piece map and cases.json here, for another merger to be run
+        /// on the same pairs (scripts/mexplore_compare.py).
+        #[arg(long)]
+        save_cases: Option<PathBuf>,
     },
     /// Align and merge map_server maps (YAML + PGM/PNG) into one, in the first map's frame.
     Merge {
@@ -153,6 +169,10 @@ pub enum Command {
         /// ambiguous (not merged); lower is more cautious in repetitive buildings. In (0, 1].
         #[arg(long, default_value_t = mrmap::merge::AlignOptions::default().ambiguity_ratio)]
         ambiguity_ratio: f64,
+        /// Compare the maps' walls rigidly, cell for cell, without the drift tolerance (the
+        /// engine before it, for comparison).
+        #[arg(long)]
+        rigid: bool,
     },
 }
 

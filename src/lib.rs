@@ -6,6 +6,7 @@
 #![warn(missing_docs)]
 
 pub mod error;
+pub mod evaluate;
 pub mod exchange;
 pub mod grid;
 pub mod io;

@@ -136,6 +136,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             max_cells,
             hint,
             ambiguity_ratio,
+            rigid,
         }) => {
             use mrmap::merge::FusionRule;
             use mrmap::merge::command::{MergeOptions, merge_files};
@@ -148,7 +149,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                     cli::Rule::Logodds => FusionRule::LogOdds,
                 },
                 max_cells,
-                align: mrmap::merge::command::align_options(ambiguity_ratio)?,
+                align: mrmap::merge::command::align_options(ambiguity_ratio, rigid)?,
                 hints: hint
                     .iter()
                     .map(|h| mrmap::merge::command::parse_hint(h))
@@ -188,9 +189,34 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             data,
             json,
             ambiguity_ratio,
+            logs,
+            odom_noise,
+            save_cases,
+            rigid,
         }) => {
-            let options = mrmap::merge::command::align_options(ambiguity_ratio)?;
-            evaluate_merge(per_band, different, seed, data, json, &options)?;
+            let options = mrmap::merge::command::align_options(ambiguity_ratio, rigid)?;
+            match logs {
+                Some(dir) => {
+                    let noise = odom_noise.as_deref().map(parse_noise).transpose()?;
+                    let real = mrmap::evaluate::log_pieces::LogBenchmarkOptions {
+                        seed,
+                        odom_noise: noise.unwrap_or(mrmap::evaluate::log_pieces::DEFAULT_NOISE),
+                        different_per_log: different.min(8),
+                        align: options,
+                    };
+                    evaluate_logs(&dir, &real, json, save_cases)?;
+                }
+                None => {
+                    if odom_noise.is_some() || save_cases.is_some() {
+                        return Err(mrmap::Error::bad_input(
+                            "--odom-noise, --save-cases",
+                            "only with --logs",
+                        )
+                        .into());
+                    }
+                    evaluate_merge(per_band, different, seed, data, json, &options)?
+                }
+            }
             Ok(ExitCode::SUCCESS)
         }
     }
@@ -417,6 +443,129 @@ fn evaluate_merge(
         mrmap::io::atomic::write_json(
             &path,
             &serde_json::json!({ "summary": summary, "by_source": by_source, "cases": results }),
+        )?;
+    }
+    Ok(())
+}
+
+fn evaluate_logs(
+    dir: &Path,
+    options: &mrmap::evaluate::log_pieces::LogBenchmarkOptions,
+    json: Option<PathBuf>,
+    save_cases: Option<PathBuf>,
+) -> anyhow::Result<()> {
+    use mrmap::evaluate::log_pieces::{
+        self, RealCaseResult, build, logs_in, run_case, summarise_by,
+    };
+    use mrmap::merge::evaluation::Outcome;
+    if !dir.is_dir() {
+        return Err(mrmap::Error::bad_input(dir, "not a folder").into());
+    }
+    let logs = logs_in(dir)?;
+    eprintln!(
+        "logs: {} (each cut into 3-4 pieces, each mapped by its own SLAM run)",
+        logs.iter()
+            .map(|l| log_pieces::building_of(l))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let (pieces, cases) = build(&logs, options)?;
+    let bar = indicatif::ProgressBar::new(cases.len() as u64);
+    let results: Vec<RealCaseResult> = cases
+        .iter()
+        .map(|c| {
+            bar.inc(1);
+            run_case(c, &pieces, &options.align)
+        })
+        .collect();
+    bar.finish_and_clear();
+    let by_band = summarise_by(&results, |r| r.band.clone());
+    let by_building = summarise_by(&results, |r| {
+        if r.band == log_pieces::DIFFERENT {
+            log_pieces::DIFFERENT.to_string()
+        } else {
+            r.a.split('/').next().unwrap_or("").to_string()
+        }
+    });
+    for (title, table) in [("band", &by_band), ("building", &by_building)] {
+        println!(
+            "{:<20} {:>5} {:>7} {:>5} {:>7} {:>9} {:>7} {:>6} {:>9}",
+            title,
+            "cases",
+            "success",
+            "wrong",
+            "refused",
+            "ambiguous",
+            "rate",
+            "broken",
+            "median ms"
+        );
+        for s in table {
+            println!(
+                "{:<20} {:>5} {:>7} {:>5} {:>7} {:>9} {:>6.1}% {:>6} {:>9.1}",
+                s.group,
+                s.cases,
+                s.success,
+                s.wrong,
+                s.refused,
+                s.ambiguous,
+                100.0 * s.rate,
+                s.broken,
+                s.median_ms
+            );
+        }
+        println!();
+    }
+    let counted = |o: Outcome| {
+        results
+            .iter()
+            .filter(|r| !r.broken && r.outcome == o)
+            .count()
+    };
+    let broken = results.iter().filter(|r| r.broken).count();
+    let near = results.iter().filter(|r| !r.broken && r.near_miss).count();
+    println!(
+        "{} pieces, {} cases: {} merged within {}° and {} cells, {} wrong merges ({near} of them in the right place, within {}° and {} cells), {} refused; {broken} cases apart (a SLAM map broken near the shared area)",
+        pieces.len(),
+        results.len(),
+        counted(Outcome::Success),
+        mrmap::merge::evaluation::SUCCESS_DEG,
+        mrmap::merge::evaluation::SUCCESS_CELLS,
+        counted(Outcome::WrongMerge),
+        mrmap::merge::evaluation::NEAR_MISS_DEG,
+        mrmap::merge::evaluation::NEAR_MISS_CELLS,
+        counted(Outcome::Refused),
+    );
+    let mut moved: Vec<(f64, f64)> = results.iter().filter_map(|r| r.truth_refinement).collect();
+    if !moved.is_empty() {
+        let median = |k: fn(&(f64, f64)) -> f64, v: &mut Vec<(f64, f64)>| {
+            v.sort_by(|x, y| k(x).total_cmp(&k(y)));
+            k(&v[v.len() / 2])
+        };
+        let (deg, m) = (median(|x| x.0, &mut moved), median(|x| x.1, &mut moved));
+        println!(
+            "the truths, fitted to the corrected poses near the shared area, moved by a median {deg:.2}° and {m:.3} m when refined on the maps' walls ({} of {} refined; the rest kept the fit)",
+            moved.len(),
+            results.iter().filter(|r| r.truth.is_some()).count()
+        );
+    }
+    if let Some(dir) = save_cases {
+        log_pieces::save_cases(&dir, &pieces, &cases, &results)?;
+    }
+    if let Some(path) = json {
+        let fits: Vec<_> = pieces
+            .iter()
+            .map(|p| {
+                serde_json::json!({
+                    "piece": p.name(), "scans": [p.scans.0, p.scans.1],
+                    "resolution": p.map.geometry().resolution(),
+                    "fit_residual_m": p.fit_residual_m,
+                })
+            })
+            .collect();
+        mrmap::io::atomic::write_json(
+            &path,
+            &serde_json::json!({ "by_band": by_band, "by_building": by_building, "pieces": fits, "cases": results }),
         )?;
     }
     Ok(())

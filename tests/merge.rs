@@ -668,3 +668,119 @@ fn the_harness_command_reports_every_case_and_counts_imprecise_merges_apart() {
     assert!(r.stderr.contains("no case to measure"), "{}", r.stderr);
     assert!(r.stdout.is_empty(), "{}", r.stdout);
 }
+
+/// A 12 × 8 m building of three rooms (walls at x = 4 and x = 8, a wall at y = 4 beyond x = 8,
+/// doors in each) as `frame` sees it: occupied within 2.5 cm of a wall, free inside, unknown
+/// where `sees` says it did not look. `bent` moves the walls beyond x = 6 by 15 cm (a map that
+/// drifted there), `doubled` adds a copy of the x = 4 wall 15 cm in front of it (a wall seen
+/// twice by a drifting robot).
+fn building(
+    frame: Pose2,
+    sees: impl Fn(f64, f64) -> bool,
+    bent: bool,
+    doubled: bool,
+) -> OccupancyGrid {
+    use mrmap::grid::CellState::{Free, Occupied, Unknown};
+    let on = |v: f64, at: f64| (v - at).abs() < 0.026;
+    let wall = |x: f64, y: f64| {
+        let (x, y) = if bent && x > 6.0 {
+            (x, y + 0.15)
+        } else {
+            (x, y)
+        };
+        let outer = (on(x, 0.0) || on(x, 12.0)) && (0.0..=8.0).contains(&y)
+            || (on(y, 0.0) || on(y, 8.0)) && (0.0..=12.0).contains(&x);
+        let first = on(x, 4.0) && !(5.0..6.0).contains(&y);
+        let second = on(x, 8.0) && (3.0..=8.0).contains(&y) && !(6.0..7.0).contains(&y);
+        let third = on(y, 4.0) && (8.0..=12.0).contains(&x) && !(9.5..10.5).contains(&x);
+        let copy = doubled && on(x, 3.85) && (0.5..4.5).contains(&y);
+        outer || first || second || third || copy
+    };
+    drawn((-1.0, 9.0), (-1.0, 9.0), |x, y| {
+        let w = frame * nalgebra::Point2::new(x, y);
+        if !(sees(w.x, w.y) && (-0.1..=12.1).contains(&w.x) && (-0.1..=8.1).contains(&w.y)) {
+            Unknown
+        } else if wall(w.x, w.y) {
+            Occupied
+        } else {
+            Free
+        }
+    })
+}
+
+#[test]
+fn a_doubled_wall_and_a_bend_do_not_veto_a_right_transform() {
+    use mrmap::merge::align::axis_aligned;
+    use mrmap::merge::verify::{DriftTolerance, Verifier};
+    // A saw the west rooms, B (turned, shifted) the east ones, each its own way: B bent beyond
+    // x = 6, or saw the wall at x = 4 twice, or both.
+    let fa = pose(-0.5, 0.0, 0.0);
+    let fb = pose(3.0, 0.5, 0.0) * pose(0.0, 0.0, 0.4) * pose(0.0, -1.0, 0.0);
+    for (bent, doubled) in [(true, false), (false, true), (true, true)] {
+        let a = building(fa, |x, _| x < 10.5, false, false);
+        let b = building(fb, |x, _| x > 3.0, bent, doubled);
+        let truth = fa.inverse() * fb;
+        let what = format!("bent {bent}, doubled {doubled}");
+        let (a5, b5) = (axis_aligned(&a, 0.05), axis_aligned(&b, 0.05));
+        let contradicting = |drift: DriftTolerance| {
+            Verifier::with_tolerance(&a5, &b5, drift)
+                .drift_tolerant_evidence(&truth)
+                .contradicting_wall_m()
+        };
+        // Counted rigidly, the bent walls and the copy stand in the other map's free space:
+        // more than a tenth of the shared wall, which would sink the net score.
+        let rigid = Verifier::with_tolerance(&a5, &b5, DriftTolerance::RIGID).evidence(&truth);
+        assert!(
+            rigid.contradicting_wall_m() > 0.1 * rigid.matched_wall_m(),
+            "{what}: {rigid:?}"
+        );
+        let tolerant = contradicting(DriftTolerance::default());
+        assert!(
+            tolerant < 0.25 * rigid.contradicting_wall_m(),
+            "{what}: {tolerant} m of {}",
+            rigid.contradicting_wall_m()
+        );
+        // Each kind is excused by its own rule: the bend by the tiles' shifts, the copy by the
+        // matched wall beside it.
+        let without = DriftTolerance {
+            shift_m: if bent {
+                0.0
+            } else {
+                DriftTolerance::default().shift_m
+            },
+            doubled_m: if doubled {
+                0.0
+            } else {
+                DriftTolerance::default().doubled_m
+            },
+            ..DriftTolerance::default()
+        };
+        assert!(
+            contradicting(without) > 2.0 * tolerant.max(0.1),
+            "{what}: {} m without the rule, {tolerant} m with it",
+            contradicting(without)
+        );
+        assert_recovered(&a, &b, &truth, &what);
+    }
+}
+
+#[test]
+fn an_alias_in_a_lattice_of_identical_rooms_is_still_refused_with_drift_tolerance() {
+    let world = identical_rooms(5);
+    for seed in 0..4 {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        // B: one room and its stretch of corridor, turned; A: three rooms. Four more rooms fit B
+        // as well as its own, each within any tile's shift of the lattice.
+        let fa = pose(4.0 * seed as f64 / 4.0, 0.0, 0.0);
+        let fb = pose(8.0, 0.0, 0.0) * pose(0.0, 0.0, -0.6 + 0.4 * seed as f64);
+        let a = cut_view(&world, &fa, (12.1, 6.1), 0.05, &mut rng);
+        let b = cut_view(&world, &fb, (4.1, 6.1), 0.05, &mut rng);
+        let al = align(&a, &b, &AlignOptions::default(), None);
+        assert_ne!(
+            al.status,
+            AlignStatus::Aligned,
+            "seed {seed}: {}",
+            al.reason
+        );
+    }
+}

@@ -75,6 +75,14 @@ impl CellMap {
         }
     }
 
+    /// `a`'s cell coordinates (fractional, unbounded) of the centre of `b`'s cell (col, row).
+    pub fn coords(&self, col: f64, row: f64) -> (f64, f64) {
+        (
+            self.origin.0 + row * self.along_row.0 + col * self.along_col.0,
+            self.origin.1 + row * self.along_row.1 + col * self.along_col.1,
+        )
+    }
+
     /// The index in `a` of the cell under the centre of `b`'s cell (col, row), if inside `a`.
     pub fn index(&self, col: f64, row: f64) -> Option<usize> {
         let x = self.origin.0 + row * self.along_row.0 + col * self.along_col.0;

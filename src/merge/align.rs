@@ -23,7 +23,7 @@
 //! with nearly the same score (a symmetric or repetitive map), the pair is not merged.
 
 use super::hough;
-use super::verify::Verifier;
+use super::verify::{DriftTolerance, Verifier};
 use crate::grid::resample::PlacedGrid;
 use crate::grid::{CellState, GridGeometry, OccupancyGrid};
 use crate::pose::{Pose2, angle_distance, normalize_angle, pose, xy_theta};
@@ -61,6 +61,9 @@ pub struct AlignOptions {
     /// A second distinct valid transform scoring at least this share of the best makes the pair
     /// ambiguous (not merged). Default 0.75.
     pub ambiguity_ratio: f64,
+    /// How much disagreement between the maps is their SLAM runs' drift, not the transform's
+    /// (the final verification only; the search ranks rigidly).
+    pub drift: DriftTolerance,
 }
 
 impl Default for AlignOptions {
@@ -77,6 +80,7 @@ impl Default for AlignOptions {
             min_score_m: 6.0,
             min_constraint_m: 1.0,
             ambiguity_ratio: 0.75,
+            drift: DriftTolerance::default(),
         }
     }
 }
@@ -110,12 +114,29 @@ pub struct Hypothesis {
     /// straight wall: about none, whatever its length; see [`Verifier::constraint_m`]).
     pub constraint_m: f64,
     /// What ranks hypotheses: metres of shared wall less ten times the metres of contradicting
-    /// wall (see [`super::verify`]).
+    /// wall (see [`super::verify`]), the walls compared with the drift tolerance.
     pub score: f64,
-    /// Passes every threshold.
+    /// Passes every threshold, the walls compared with the drift tolerance (which asks twice the
+    /// least score).
     pub valid: bool,
+    /// The score with the walls compared rigidly, cell for cell.
+    pub rigid_score: f64,
+    /// Passes every threshold with the walls compared rigidly.
+    pub rigid_valid: bool,
     /// Mean likelihood-field value of B's walls on A's finest field (what refinement maximised).
     pub fit: f64,
+}
+
+impl Hypothesis {
+    /// Whether it passes, and its score, as a verdict reads them: rigidly, or with the drift
+    /// tolerance (see [`Alignment::rigid`]).
+    pub fn judged(&self, rigid: bool) -> (bool, f64) {
+        if rigid {
+            (self.rigid_valid, self.rigid_score)
+        } else {
+            (self.valid, self.score)
+        }
+    }
 }
 
 /// The verdict on a pair.
@@ -139,6 +160,11 @@ pub struct Alignment {
     pub hypotheses: Vec<Hypothesis>,
     /// Why, in a sentence.
     pub reason: String,
+    /// The verdict read the figures counted rigidly: some hypothesis passed that way, so the maps
+    /// agree cell for cell and there is no drift to excuse (the tolerance would only blur the
+    /// small differences that tell a symmetric map's aliases apart). Otherwise the figures with
+    /// the drift tolerance decided.
+    pub rigid: bool,
 }
 
 impl Alignment {
@@ -160,8 +186,36 @@ pub fn axis_aligned(grid: &OccupancyGrid, resolution: f64) -> OccupancyGrid {
         ((y1 - y0) / resolution - 1e-9).ceil().max(1.0) as usize,
     )
     .expect("a positive resolution and finite corners");
-    let states = PlacedGrid::unmoved(grid).states_on(&target);
+    let g = grid.geometry();
+    let ratio = resolution / g.resolution();
+    let k = ratio.round();
+    // A saved map is axis aligned already: at a whole multiple of its cells, each target cell is
+    // a block of them, and the looks of the general resampling are exactly the block's cells.
+    let states = if g.origin_yaw() == 0.0 && k >= 1.0 && (ratio - k).abs() < 1e-9 {
+        block_max(grid, k as usize, &target)
+    } else {
+        PlacedGrid::unmoved(grid).states_on(&target)
+    };
     OccupancyGrid::from_states(target, &states)
+}
+
+/// The max rule over blocks of `k` × `k` cells of `grid` (axis aligned), on `target`: the grid
+/// `k` times coarser with the same origin.
+fn block_max(grid: &OccupancyGrid, k: usize, target: &GridGeometry) -> Vec<CellState> {
+    let g = grid.geometry();
+    let source = grid.states();
+    let mut out = vec![CellState::Unknown; target.len()];
+    for row in 0..g.height() {
+        let to = (row / k) * target.width();
+        for (col, &state) in source[row * g.width()..(row + 1) * g.width()]
+            .iter()
+            .enumerate()
+        {
+            let cell = &mut out[to + col / k];
+            *cell = crate::grid::resample::max_rule(*cell, state);
+        }
+    }
+    out
 }
 
 /// Centres of the `resolution` cells holding at least one occupied cell of `grid` (its frame).
@@ -249,6 +303,10 @@ const FREE_PENALTY: f32 = 0.5;
 /// How far from A's walls (kernel widths, i.e. coarse cells) a point of B on A's free space
 /// starts to cost.
 const FREE_BEYOND: f64 = 1.5;
+/// How many times the least score a hypothesis needs when its walls are compared with the drift
+/// tolerance (the real-map benchmark's tolerant merges score 18 m and more; the synthetic
+/// harness's aliases that only the tolerance lets pass, 6–8 m).
+const TOLERANT_SCORE_FACTOR: f64 = 2.0;
 const NO_PRIOR: MotionPrior = MotionPrior {
     sigma_m: 1e9,
     sigma_rad: 1e9,
@@ -316,6 +374,7 @@ fn align_searching(
             status: AlignStatus::Rejected,
             hypotheses: Vec::new(),
             reason: "a map has almost no walls to align".into(),
+            rigid: false,
         };
     };
     let mut hypotheses: Vec<Hypothesis> = Vec::new();
@@ -338,7 +397,7 @@ fn align_searching(
     if alignment.status == AlignStatus::Aligned {
         let best = &mut alignment.hypotheses[0];
         let polished = pair.polish(best);
-        if polished.valid && polished.fit > best.fit {
+        if polished.judged(alignment.rigid).0 && polished.fit > best.fit {
             *best = polished;
         }
     }
@@ -347,8 +406,16 @@ fn align_searching(
 
 /// The verdict on a pair's refined hypotheses.
 fn decide(mut hypotheses: Vec<Hypothesis>, options: &AlignOptions) -> Alignment {
-    hypotheses.sort_by(|x, y| y.valid.cmp(&x.valid).then(y.score.total_cmp(&x.score)));
-    let valid: Vec<&Hypothesis> = hypotheses.iter().filter(|h| h.valid).collect();
+    let rigid = hypotheses.iter().any(|h| h.rigid_valid);
+    hypotheses.sort_by(|x, y| {
+        let (x, y) = (x.judged(rigid), y.judged(rigid));
+        y.0.cmp(&x.0).then(y.1.total_cmp(&x.1))
+    });
+    let valid: Vec<(f64, &Hypothesis)> = hypotheses
+        .iter()
+        .filter(|h| h.judged(rigid).0)
+        .map(|h| (h.judged(rigid).1, h))
+        .collect();
     let (status, reason) = match valid.as_slice() {
         [] => (
             AlignStatus::Rejected,
@@ -360,14 +427,13 @@ fn decide(mut hypotheses: Vec<Hypothesis>, options: &AlignOptions) -> Alignment 
                 None => "no candidate transform".into(),
             },
         ),
-        [best, second, ..] if second.score >= options.ambiguity_ratio * best.score => (
+        [(best, _), (second, _), ..] if *second >= options.ambiguity_ratio * best => (
             AlignStatus::Ambiguous,
             format!(
-                "two distinct transforms fit almost equally (scores {:.2} and {:.2}): the maps are ambiguous",
-                best.score, second.score
+                "two distinct transforms fit almost equally (scores {best:.2} and {second:.2}): the maps are ambiguous"
             ),
         ),
-        [best, ..] => (
+        [(_, best), ..] => (
             AlignStatus::Aligned,
             format!(
                 "acceptance {:.3}, wall match {:.2}, overlap {:.1} m²",
@@ -379,6 +445,7 @@ fn decide(mut hypotheses: Vec<Hypothesis>, options: &AlignOptions) -> Alignment 
         status,
         hypotheses,
         reason,
+        rigid,
     }
 }
 
@@ -532,8 +599,12 @@ impl<'a> Pair<'a> {
             fine_c: centred(&evenly(&pb_fine, LOCAL_SEARCH_POINTS)),
             native_search_c: centred(&evenly(&pb_native, LOCAL_SEARCH_POINTS)),
             native_c: centred(&pb_native),
-            coarse_verifier: Verifier::new(&grids.a_coarse, &grids.b_coarse),
-            verifier: Verifier::new(&grids.a_fine, &grids.b_fine),
+            coarse_verifier: Verifier::with_tolerance(
+                &grids.a_coarse,
+                &grids.b_coarse,
+                DriftTolerance::RIGID,
+            ),
+            verifier: Verifier::with_tolerance(&grids.a_fine, &grids.b_fine, options.drift),
             refiner: GaussNewtonRefiner::new(GaussNewtonOptions {
                 max_shift: coarse,
                 iterations: 30,
@@ -677,19 +748,31 @@ impl<'a> Pair<'a> {
 
 /// The verification figures of the evidence for `transform`.
 fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hypothesis {
-    let e = verifier.evidence(transform);
+    let (rigid, e) = verifier.rigid_and_drift_tolerant_evidence(transform);
+    let constraint_m = verifier.constraint_m(transform);
+    let passes = |e: &super::verify::Evidence, min_score_m: f64| {
+        let score = e.net_wall_m().max(0.0);
+        let valid = e.agreement.acceptance() >= options.min_acceptance
+            && e.wall_match() >= options.min_wall_match
+            && e.overlap_m2() >= options.min_overlap_m2
+            && e.matched_wall_m() >= options.min_matched_wall_m
+            && score >= min_score_m
+            && constraint_m >= options.min_constraint_m;
+        (valid, score)
+    };
+    // The tolerance is freedom to explain disagreement away: a verdict that rests on it must
+    // rest on more shared wall.
+    let factor = if options.drift == DriftTolerance::RIGID {
+        1.0
+    } else {
+        TOLERANT_SCORE_FACTOR
+    };
+    let (valid, score) = passes(&e, factor * options.min_score_m);
+    let (rigid_valid, rigid_score) = passes(&rigid, options.min_score_m);
     let (matched_wall_m, contradicting_wall_m) = (e.matched_wall_m(), e.contradicting_wall_m());
     let acceptance = e.agreement.acceptance();
     let wall_match = e.wall_match();
     let overlap_m2 = e.overlap_m2();
-    let score = e.net_wall_m().max(0.0);
-    let constraint_m = verifier.constraint_m(transform);
-    let valid = acceptance >= options.min_acceptance
-        && wall_match >= options.min_wall_match
-        && overlap_m2 >= options.min_overlap_m2
-        && matched_wall_m >= options.min_matched_wall_m
-        && score >= options.min_score_m
-        && constraint_m >= options.min_constraint_m;
     let (x, y, theta) = xy_theta(transform);
     Hypothesis {
         transform: *transform,
@@ -705,6 +788,35 @@ fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hyp
         constraint_m,
         score,
         valid,
+        rigid_score,
+        rigid_valid,
         fit: 0.0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+
+    #[test]
+    fn an_axis_aligned_map_at_whole_multiples_of_its_cells_resamples_as_the_general_rule_does() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for case in 0..12 {
+            let (w, h) = (rng.random_range(5..60), rng.random_range(5..60));
+            let g = GridGeometry::new(0.05, pose(-1.3, 0.7 * case as f64, 0.0), w, h).unwrap();
+            let states: Vec<CellState> = (0..g.len())
+                .map(|_| {
+                    [CellState::Unknown, CellState::Free, CellState::Occupied]
+                        [rng.random_range(0..3)]
+                })
+                .collect();
+            let grid = OccupancyGrid::from_states(g, &states);
+            for k in [1.0, 2.0, 3.0, 5.0] {
+                let fast = axis_aligned(&grid, 0.05 * k);
+                let general = PlacedGrid::unmoved(&grid).states_on(fast.geometry());
+                assert_eq!(fast.states(), general, "case {case}, {k}× the cells");
+            }
+        }
     }
 }

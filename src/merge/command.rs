@@ -112,7 +112,7 @@ impl MergeReport {
 }
 
 /// The aligner's settings with `--ambiguity-ratio` checked (a share in (0, 1]).
-pub fn align_options(ambiguity_ratio: f64) -> Result<AlignOptions> {
+pub fn align_options(ambiguity_ratio: f64, rigid: bool) -> Result<AlignOptions> {
     if !(ambiguity_ratio > 0.0 && ambiguity_ratio <= 1.0) {
         return Err(Error::bad_input(
             "--ambiguity-ratio",
@@ -121,6 +121,11 @@ pub fn align_options(ambiguity_ratio: f64) -> Result<AlignOptions> {
     }
     Ok(AlignOptions {
         ambiguity_ratio,
+        drift: if rigid {
+            crate::merge::verify::DriftTolerance::RIGID
+        } else {
+            crate::merge::verify::DriftTolerance::default()
+        },
         ..AlignOptions::default()
     })
 }

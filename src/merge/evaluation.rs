@@ -351,16 +351,17 @@ pub fn run_case(case: &Case, options: &AlignOptions) -> CaseResult {
             .into_iter()
             .find(|h| close(h));
         let direct = refine_at(&case.a, &case.b, options, &t).filter(|h| close(h));
-        searched
-            .into_iter()
-            .chain(direct)
-            .max_by(|x, y| x.valid.cmp(&y.valid).then(x.score.total_cmp(&y.score)))
+        searched.into_iter().chain(direct).max_by(|x, y| {
+            let (x, y) = (x.judged(alignment.rigid), y.judged(alignment.rigid));
+            x.0.cmp(&y.0).then(x.1.total_cmp(&y.1))
+        })
     });
     let indistinguishable = truth_fit.is_some_and(|t| {
-        alignment
-            .hypotheses
-            .iter()
-            .any(|h| h.valid && !close(h) && h.score >= t.score)
+        let (_, truth_score) = t.judged(alignment.rigid);
+        alignment.hypotheses.iter().any(|h| {
+            let (valid, score) = h.judged(alignment.rigid);
+            valid && !close(h) && score >= truth_score
+        })
     });
     CaseResult {
         truth_fit,

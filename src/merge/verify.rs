@@ -95,6 +95,122 @@ struct WallCell {
     normal_moment: [f64; 3],
 }
 
+/// How much disagreement between two maps of one place is the SLAM runs' own doing, not the
+/// transform's (see [`Verifier::drift_tolerant_evidence`]). Lengths in metres, so that they hold
+/// across resolutions.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriftTolerance {
+    /// Side of the tiles that each take their own small shift (m). Default 4.
+    pub tile_m: f64,
+    /// How far a tile may shift (m; at most 3 cells). Default 0.15; 0 compares walls rigidly.
+    pub shift_m: f64,
+    /// What a tile's shift costs, in metres of matched wall: a shift is taken only when it gains
+    /// more. Default 0.5.
+    pub shift_cost_m: f64,
+    /// A wall within this of its own map's matched wall is that wall seen twice (m). Default 0.3;
+    /// 0 counts every copy.
+    pub doubled_m: f64,
+    /// Wall blobs (cells linked within two cells) spanning less than this contradict nothing (m):
+    /// a person walking by. Default 0.6; 0 counts every blob.
+    pub lone_blob_m: f64,
+}
+
+impl Default for DriftTolerance {
+    fn default() -> Self {
+        Self {
+            tile_m: DRIFT_TILE_M,
+            shift_m: DRIFT_SHIFT_M,
+            shift_cost_m: 0.5,
+            doubled_m: 0.3,
+            lone_blob_m: 0.6,
+        }
+    }
+}
+
+impl DriftTolerance {
+    /// No tolerance: walls compared rigidly, every copy and blob counted.
+    pub const RIGID: Self = Self {
+        tile_m: DRIFT_TILE_M,
+        shift_m: 0.0,
+        shift_cost_m: 0.0,
+        doubled_m: 0.0,
+        lone_blob_m: 0.0,
+    };
+}
+
+/// What a wall cell meets in the other map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Meets {
+    /// A wall within the match tolerance.
+    Wall,
+    /// Free space, no wall within the tolerance.
+    Free,
+    /// Nothing known.
+    Unknown,
+}
+
+fn meets(state: CellState, near_wall: bool) -> Meets {
+    match state {
+        CellState::Unknown => Meets::Unknown,
+        CellState::Free if !near_wall => Meets::Free,
+        _ => Meets::Wall,
+    }
+}
+
+/// Side of the tiles whose walls [`Verifier::drift_tolerant_evidence`] compares under one shift (m).
+pub const DRIFT_TILE_M: f64 = 4.0;
+/// How far a tile may shift (m), and at most how many cells.
+pub const DRIFT_SHIFT_M: f64 = 0.15;
+const MAX_SHIFT_CELLS: i32 = 3;
+
+/// The wall cells of `map` in blobs (wall cells linked within two cells) whose bounding box spans
+/// less than the lone-blob size: a person walking by, a chair's legs, a speck of noise.
+fn lone_walls(map: &OccupancyGrid, size_m: f64) -> Vec<bool> {
+    let g = map.geometry();
+    let (w, h) = (g.width() as i64, g.height() as i64);
+    let span = size_m / g.resolution();
+    let states = map.states();
+    let mut lone = vec![false; states.len()];
+    if span <= 0.0 {
+        return lone;
+    }
+    let wall = |i: usize| states[i] == CellState::Occupied;
+    let mut seen = vec![false; states.len()];
+    let (mut stack, mut blob) = (Vec::new(), Vec::new());
+    for start in 0..states.len() {
+        if seen[start] || !wall(start) {
+            continue;
+        }
+        seen[start] = true;
+        stack.push(start);
+        blob.clear();
+        let (mut c0, mut r0, mut c1, mut r1) = (i64::MAX, i64::MAX, i64::MIN, i64::MIN);
+        while let Some(i) = stack.pop() {
+            blob.push(i);
+            let (c, r) = ((i as i64) % w, (i as i64) / w);
+            (c0, r0, c1, r1) = (c0.min(c), r0.min(r), c1.max(c), r1.max(r));
+            for dy in -2..=2 {
+                for dx in -2..=2 {
+                    let (x, y) = (c + dx, r + dy);
+                    if x >= 0 && y >= 0 && x < w && y < h {
+                        let j = (y * w + x) as usize;
+                        if !seen[j] && wall(j) {
+                            seen[j] = true;
+                            stack.push(j);
+                        }
+                    }
+                }
+            }
+        }
+        if (((c1 - c0).max(r1 - r0) + 1) as f64) < span {
+            for &i in &blob {
+                lone[i] = true;
+            }
+        }
+    }
+    lone
+}
+
 /// Half-width (cells) of the window a wall cell's direction is estimated over.
 const DIRECTION_RADIUS: i32 = 3;
 
@@ -104,14 +220,39 @@ pub struct Verifier<'a> {
     b: &'a OccupancyGrid,
     a_states: Vec<CellState>,
     near_a_wall: Vec<bool>,
+    b_states: Vec<CellState>,
+    near_b_wall: Vec<bool>,
+    /// Wall cells (col, row) of each map, for the drift-tolerant count.
+    a_wall_cells: Vec<(i32, i32)>,
+    b_wall_cells: Vec<(f64, f64)>,
+    /// The shifts (A's cells) a tile may take, nearest first, and the tiles' side (cells).
+    shifts: Vec<(i32, i32)>,
+    tile_cells: i32,
+    /// How near (cells) a wall of its own map's must be matched for a wall to be its copy.
+    doubled_cells: i32,
+    /// What a tile's shift costs (cells of matched wall).
+    shift_cost_cells: f64,
+    drift: DriftTolerance,
+    /// Wall cells of small isolated blobs (a person walking by): they contradict nothing.
+    lone_a: Vec<bool>,
+    lone_b: Vec<bool>,
     b_known: Vec<KnownCell>,
     /// Built on the first [`Self::constraint_m`]: a search's verifier never asks.
     b_walls: std::sync::OnceLock<Vec<WallCell>>,
 }
 
 impl<'a> Verifier<'a> {
-    /// `a` and `b` at the same cell size, each in its own frame.
+    /// `a` and `b` at the same cell size, each in its own frame, with the default drift tolerance.
     pub fn new(a: &'a OccupancyGrid, b: &'a OccupancyGrid) -> Self {
+        Self::with_tolerance(a, b, DriftTolerance::default())
+    }
+
+    /// `a` and `b` at the same cell size, each in its own frame.
+    pub fn with_tolerance(
+        a: &'a OccupancyGrid,
+        b: &'a OccupancyGrid,
+        drift: DriftTolerance,
+    ) -> Self {
         debug_assert!(
             (a.geometry().resolution() - b.geometry().resolution()).abs() < 1e-12,
             "verification compares cells of one size"
@@ -134,11 +275,42 @@ impl<'a> Verifier<'a> {
                 }
             })
             .collect();
+        let wall_cells = |m: &OccupancyGrid| -> Vec<(i32, i32)> {
+            let g = m.geometry();
+            (0..g.len())
+                .filter(|&i| m.state(i) == CellState::Occupied)
+                .map(|i| {
+                    let (c, r) = g.col_row(i);
+                    (c as i32, r as i32)
+                })
+                .collect()
+        };
+        let res = a.geometry().resolution();
+        let reach = ((drift.shift_m / res).ceil() as i32).clamp(0, MAX_SHIFT_CELLS);
+        let mut shifts: Vec<(i32, i32)> = (-reach..=reach)
+            .flat_map(|dy| (-reach..=reach).map(move |dx| (dx, dy)))
+            .filter(|(dx, dy)| dx * dx + dy * dy <= reach * reach)
+            .collect();
+        shifts.sort_by_key(|(dx, dy)| (dx * dx + dy * dy, *dy, *dx));
         Self {
             a,
             b,
             a_states: a.states(),
             near_a_wall: near_walls(a),
+            b_states: b.states(),
+            near_b_wall,
+            a_wall_cells: wall_cells(a),
+            b_wall_cells: wall_cells(b)
+                .into_iter()
+                .map(|(c, r)| (c as f64, r as f64))
+                .collect(),
+            shifts,
+            tile_cells: ((drift.tile_m / res).round() as i32).max(1),
+            doubled_cells: (drift.doubled_m / res).round() as i32,
+            shift_cost_cells: drift.shift_cost_m / res,
+            drift,
+            lone_a: lone_walls(a, drift.lone_blob_m),
+            lone_b: lone_walls(b, drift.lone_blob_m),
             b_known,
             b_walls: std::sync::OnceLock::new(),
         }
@@ -165,6 +337,183 @@ impl<'a> Verifier<'a> {
         let [xx, xy, yy] = sum;
         let least = (xx + yy) / 2.0 - ((xx - yy) / 2.0).hypot(xy);
         least.max(0.0) * self.a.geometry().resolution()
+    }
+
+    /// The evidence for `b_in_a` as [`Self::evidence`] counts it, except that the walls are
+    /// compared tile by tile (squares of [`DRIFT_TILE_M`] in A's frame), each tile under the small
+    /// shift (within [`DRIFT_SHIFT_M`]) that suits it best. Two SLAM runs bend their maps a little
+    /// differently, so a right transform leaves some walls a few cells apart, in front of the
+    /// other map's copy and so in its free space; within a tile the bend is a shift, and once it
+    /// is taken out those walls match. An alias cannot buy its contradictions away like this: a
+    /// wall in the open lies metres from any wall, and a shift that moved a tile onto a wall
+    /// elsewhere would pull its other walls off theirs.
+    pub fn drift_tolerant_evidence(&self, b_in_a: &Pose2) -> Evidence {
+        self.rigid_and_drift_tolerant_evidence(b_in_a).1
+    }
+
+    /// [`Self::evidence`] and [`Self::drift_tolerant_evidence`] of `b_in_a`, at the cost of one.
+    pub fn rigid_and_drift_tolerant_evidence(&self, b_in_a: &Pose2) -> (Evidence, Evidence) {
+        let rigid = self.evidence(b_in_a);
+        if self.drift == DriftTolerance::RIGID {
+            return (rigid, rigid);
+        }
+        let mut e = rigid;
+        let (ga, gb) = (self.a.geometry(), self.b.geometry());
+        let (wa, ha) = (ga.width() as i32, ga.height() as i32);
+        let (wb, hb) = (gb.width() as i32, gb.height() as i32);
+        let tile = self.tile_cells;
+        let tiles_x = (wa + tile - 1) / tile;
+        let tiles = (tiles_x * ((ha + tile - 1) / tile)) as usize;
+        let tile_of = |x: i32, y: i32| ((y / tile) * tiles_x + x / tile) as usize;
+        let to_a = CellMap::new(ga, gb, b_in_a);
+        let to_b = CellMap::new(gb, ga, &b_in_a.inverse());
+        // Where B's wall cell (c, r) lands in A's cells moved by `shift`, and what it meets.
+        let b_wall_in_a = |c: f64, r: f64, (dx, dy): (i32, i32)| -> Option<(i32, i32, Meets)> {
+            let (x, y) = to_a.coords(c, r);
+            let (x, y) = (x.floor() as i32 + dx, y.floor() as i32 + dy);
+            if x < 0 || y < 0 || x >= wa || y >= ha {
+                return None;
+            }
+            let ia = (y * wa + x) as usize;
+            Some((x, y, meets(self.a_states[ia], self.near_a_wall[ia])))
+        };
+        // What A's wall cell (c, r) meets in B when B is moved by `shift` in A's cells.
+        let a_wall_in_b = |c: i32, r: i32, (dx, dy): (i32, i32)| -> Option<Meets> {
+            let (x, y) = to_b.coords((c - dx) as f64, (r - dy) as f64);
+            let (x, y) = (x.floor() as i32, y.floor() as i32);
+            if x < 0 || y < 0 || x >= wb || y >= hb {
+                return None;
+            }
+            let ib = (y * wb + x) as usize;
+            Some(meets(self.b_states[ib], self.near_b_wall[ib]))
+        };
+        // Each tile's shift: the one (nearest first among equals) with the best net wall.
+        let ns = self.shifts.len();
+        let mut counts = vec![[0u32; 4]; tiles * ns];
+        for &(c, r) in &self.b_wall_cells {
+            let Some((x0, y0, _)) = b_wall_in_a(c, r, (0, 0)) else {
+                continue;
+            };
+            let t = tile_of(x0, y0) * ns;
+            for (k, &shift) in self.shifts.iter().enumerate() {
+                match b_wall_in_a(c, r, shift) {
+                    Some((.., Meets::Wall)) => counts[t + k][0] += 1,
+                    Some((.., Meets::Free)) => counts[t + k][1] += 1,
+                    _ => {}
+                }
+            }
+        }
+        for &(c, r) in &self.a_wall_cells {
+            let t = tile_of(c, r) * ns;
+            for (k, &shift) in self.shifts.iter().enumerate() {
+                match a_wall_in_b(c, r, shift) {
+                    Some(Meets::Wall) => counts[t + k][2] += 1,
+                    Some(Meets::Free) => counts[t + k][3] += 1,
+                    _ => {}
+                }
+            }
+        }
+        let net =
+            |c: &[u32; 4]| (c[0] + c[2]) as f64 / 2.0 - CONTRADICTION_WEIGHT * (c[1] + c[3]) as f64;
+        // A shift is a tile's own freedom: it is taken only when it gains more wall than it costs.
+        let cost = self.shift_cost_cells;
+        let mut shifted_tiles = 0usize;
+        let chosen: Vec<(i32, i32)> = counts
+            .chunks_exact(ns)
+            .map(|per_shift| {
+                let (mut best, mut k_best) = (net(&per_shift[0]), 0);
+                for (k, c) in per_shift.iter().enumerate().skip(1) {
+                    if net(c) - cost > best {
+                        (best, k_best) = (net(c) - cost, k);
+                    }
+                }
+                shifted_tiles += usize::from(k_best != 0);
+                self.shifts[k_best]
+            })
+            .collect();
+        // The cells under the chosen shifts: agreement, as Birk & Carpin count it.
+        let mut agreement = Agreement {
+            agree: 0,
+            disagree: 0,
+        };
+        for cell in &self.b_known {
+            let (x, y) = to_a.coords(cell.col, cell.row);
+            let (x0, y0) = (x.floor() as i32, y.floor() as i32);
+            if x0 < 0 || y0 < 0 || x0 >= wa || y0 >= ha {
+                continue;
+            }
+            let (dx, dy) = chosen[tile_of(x0, y0)];
+            let (x, y) = (x0 + dx, y0 + dy);
+            if x < 0 || y < 0 || x >= wa || y >= ha {
+                continue;
+            }
+            match self.a_states[(y * wa + x) as usize] {
+                CellState::Unknown => {}
+                sa if sa == cell.state => agreement.agree += 1,
+                _ => agreement.disagree += 1,
+            }
+        }
+        e.agreement = agreement;
+        // The walls under the chosen shifts; a wall in the other's free space that lies next to
+        // one of its own map's matched walls is that wall seen twice (a doubled wall), not a
+        // contradiction.
+        let mut matched_b = vec![false; self.b_states.len()];
+        let mut matched_a = vec![false; self.a_states.len()];
+        let (mut b_free, mut a_free) = (Vec::new(), Vec::new());
+        let mut sum = [0usize; 4];
+        for &(c, r) in &self.b_wall_cells {
+            let Some((x0, y0, _)) = b_wall_in_a(c, r, (0, 0)) else {
+                continue;
+            };
+            match b_wall_in_a(c, r, chosen[tile_of(x0, y0)]) {
+                Some((.., Meets::Wall)) => {
+                    sum[0] += 1;
+                    matched_b[r as usize * wb as usize + c as usize] = true;
+                }
+                Some((.., Meets::Free)) => b_free.push((c as i32, r as i32)),
+                _ => {}
+            }
+        }
+        for &(c, r) in &self.a_wall_cells {
+            match a_wall_in_b(c, r, chosen[tile_of(c, r)]) {
+                Some(Meets::Wall) => {
+                    sum[2] += 1;
+                    matched_a[(r * wa + c) as usize] = true;
+                }
+                Some(Meets::Free) => a_free.push((c, r)),
+                _ => {}
+            }
+        }
+        let reach = self.doubled_cells;
+        let doubled = |cells: &[(i32, i32)], matched: &[bool], w: i32, h: i32, lone: &[bool]| {
+            cells
+                .iter()
+                .filter(|&&(c, r)| {
+                    !lone[(r * w + c) as usize]
+                        && !(-reach..=reach).any(|dy| {
+                            (-reach..=reach).any(|dx| {
+                                let (x, y) = (c + dx, r + dy);
+                                dx * dx + dy * dy <= reach * reach
+                                    && x >= 0
+                                    && y >= 0
+                                    && x < w
+                                    && y < h
+                                    && matched[(y * w + x) as usize]
+                            })
+                        })
+                })
+                .count()
+        };
+        sum[1] = doubled(&b_free, &matched_b, wb, hb, &self.lone_b);
+        sum[3] = doubled(&a_free, &matched_a, wa, ha, &self.lone_a);
+        // What the shifts cost is paid in matched wall (both directions count half each).
+        let paid = (2.0 * cost * shifted_tiles as f64).round() as usize;
+        let (pay_b, pay_a) = (paid / 2, paid - paid / 2);
+        e.b_walls_matched = sum[0].saturating_sub(pay_b);
+        e.b_walls_in_free = sum[1];
+        e.a_walls_matched = sum[2].saturating_sub(pay_a);
+        e.a_walls_in_free = sum[3];
+        (rigid, e)
     }
 
     /// The evidence for `b_in_a`, the pose of B's frame in A's frame.

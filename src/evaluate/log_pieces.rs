@@ -1,0 +1,727 @@
+//! The real-map benchmark: partial maps made the way different robots make them, each by its own
+//! SLAM run, from real laser logs.
+//!
+//! Each CARMEN log is cut into 3 or 4 contiguous pieces of 25–45 % of its scans, as 3 or 4
+//! robots would have driven the building. Each piece starts its odometry at (0, 0, 0), as a robot
+//! does when it is switched on, gets its own perturbation of the odometry (the motion model, its
+//! own seed) and is mapped by the project's SLAM at 0.05 m or 0.1 m, in its own frame. So two
+//! pieces' maps disagree the way two robots' maps do: drift, doubled walls, people and doors.
+//!
+//! The truth between two piece maps comes from the log's corrected poses. Each map's frame is
+//! placed in the log's frame by a least-squares fit of its SLAM trajectory to the corrected poses
+//! (rotation and translation, no scale), over the scans near the area the two pieces share (a
+//! SLAM map bends a little, so a fit over the whole trajectory can be off where the maps meet);
+//! then the truth is refined on the two maps' walls, and how far that moved it is reported. A
+//! piece whose SLAM broke (its trajectory does not fit the corrected poses) makes its cases
+//! `broken`: reported apart, not counted as the merger's failure.
+//!
+//! Pairs of pieces of different logs are pairs of different buildings: they must be refused.
+
+use crate::error::{Error, Result};
+use crate::grid::resample::PlacedGrid;
+use crate::grid::{CellState, MapServerMap, OccupancyGrid};
+use crate::merge::align::{
+    AlignOptions, AlignStatus, Hypothesis, align, align_near, axis_aligned, refine_at,
+};
+use crate::merge::evaluation::{
+    NEAR_MISS_CELLS, NEAR_MISS_DEG, Outcome, SUCCESS_CELLS, SUCCESS_DEG,
+};
+use crate::pose::{Pose2, angle_distance, pose, xy_theta};
+use crate::scenario::OdometryNoise;
+use crate::slam::replay::{Recording, perturb, read_recording};
+use crate::slam::{GridSlam, SlamOptions};
+use nalgebra::Point2;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// How the benchmark is made.
+#[derive(Debug, Clone)]
+pub struct LogBenchmarkOptions {
+    /// Seed of the cuts, the perturbations and the cell sizes.
+    pub seed: u64,
+    /// Odometry noise given to every piece (the motion model's α1…α4).
+    pub odom_noise: OdometryNoise,
+    /// Pairs of different buildings per log.
+    pub different_per_log: usize,
+    /// The merge engine's settings.
+    pub align: AlignOptions,
+}
+
+/// The odometry noise of the benchmark unless told: a quarter of the motion model's usual
+/// (0.05, 0.01, 0.05, 0.01), a good wheel encoder.
+pub const DEFAULT_NOISE: OdometryNoise = OdometryNoise {
+    alpha1: 0.0125,
+    alpha2: 0.0025,
+    alpha3: 0.0125,
+    alpha4: 0.0025,
+};
+
+/// One piece of a log, mapped by its own SLAM run.
+#[derive(Debug, Clone)]
+pub struct PieceMap {
+    /// The log's name (its file name without `-corrected.log.gz`).
+    pub building: String,
+    /// Which piece of the log (0…).
+    pub index: usize,
+    /// First and one-past-last scan of the log.
+    pub scans: (usize, usize),
+    /// The map, in the piece's own frame (its first odometry reading).
+    pub map: OccupancyGrid,
+    /// The SLAM pose of every scan, in the map's frame.
+    pub trajectory: Vec<Pose2>,
+    /// The log's corrected pose of every scan, in the log's frame.
+    pub reference: Vec<Pose2>,
+    /// The pose of the map's frame in the log's frame, fitted over the whole trajectory.
+    pub frame_in_log: Pose2,
+    /// RMS distance (m) between the fitted trajectory and the corrected poses.
+    pub fit_residual_m: f64,
+}
+
+impl PieceMap {
+    /// The piece's name in reports, e.g. `intel/2`.
+    pub fn name(&self) -> String {
+        format!("{}/{}", self.building, self.index)
+    }
+}
+
+/// The rigid transform (pose) that best carries `from` onto `to` in the least-squares sense
+/// (Umeyama without scale), and the RMS distance left. `None` for fewer than two points.
+pub fn fit_rigid(from: &[Point2<f64>], to: &[Point2<f64>]) -> Option<(Pose2, f64)> {
+    assert_eq!(from.len(), to.len(), "one target per point");
+    if from.len() < 2 {
+        return None;
+    }
+    let n = from.len() as f64;
+    let mean = |p: &[Point2<f64>]| {
+        p.iter()
+            .fold(nalgebra::Vector2::zeros(), |s, q| s + q.coords)
+            / n
+    };
+    let (mf, mt) = (mean(from), mean(to));
+    let (mut dot, mut cross) = (0.0, 0.0);
+    for (f, t) in from.iter().zip(to) {
+        let (a, b) = (f.coords - mf, t.coords - mt);
+        dot += a.x * b.x + a.y * b.y;
+        cross += a.x * b.y - a.y * b.x;
+    }
+    let theta = cross.atan2(dot);
+    let rotation = nalgebra::Rotation2::new(theta);
+    let t = mt - rotation * mf;
+    let fitted = pose(t.x, t.y, theta);
+    let sq: f64 = from
+        .iter()
+        .zip(to)
+        .map(|(f, t)| (fitted * f - t).norm_squared())
+        .sum();
+    Some((fitted, (sq / n).sqrt()))
+}
+
+/// The frame fit of `estimate` (map frame) to `reference` (log frame) over the scans `subset`
+/// (all of them when `None`).
+fn fit_frame(estimate: &[Pose2], reference: &[Pose2], subset: Option<&[usize]>) -> (Pose2, f64) {
+    let all: Vec<usize>;
+    let picked = match subset {
+        Some(s) if s.len() >= 5 => s,
+        _ => {
+            all = (0..estimate.len()).collect();
+            &all
+        }
+    };
+    let point = |p: &Pose2| Point2::from(p.translation.vector);
+    let from: Vec<_> = picked.iter().map(|&i| point(&estimate[i])).collect();
+    let to: Vec<_> = picked.iter().map(|&i| point(&reference[i])).collect();
+    fit_rigid(&from, &to).unwrap_or((Pose2::identity(), 0.0))
+}
+
+/// The cuts of a log of `n` scans: 3 or 4 contiguous pieces of 25–45 % of the scans each,
+/// spread from its start to its end (consecutive pieces overlap in time only when their lengths
+/// add up to more than the log).
+pub fn cuts(n: usize, rng: &mut ChaCha8Rng) -> Vec<(usize, usize)> {
+    let k = if rng.random_bool(0.5) { 3 } else { 4 };
+    let lengths: Vec<usize> = (0..k)
+        .map(|_| ((rng.random_range(0.25..0.45) * n as f64).round() as usize).max(2))
+        .collect();
+    let total: usize = lengths.iter().sum();
+    let gap = (n as f64 - total as f64) / (k - 1) as f64;
+    let mut start = 0.0f64;
+    lengths
+        .iter()
+        .map(|&len| {
+            let s = (start.round().max(0.0) as usize).min(n.saturating_sub(len));
+            start += len as f64 + gap;
+            (s, (s + len).min(n))
+        })
+        .collect()
+}
+
+/// The pieces of one log: cut, each re-based to start at the identity, perturbed and mapped.
+pub fn pieces_of(
+    building: &str,
+    recording: &Recording,
+    options: &LogBenchmarkOptions,
+    rng: &mut ChaCha8Rng,
+) -> Vec<PieceMap> {
+    let reference: Vec<Pose2> = recording.scans.iter().map(|s| s.1).collect();
+    cuts(recording.scans.len(), rng)
+        .into_iter()
+        .enumerate()
+        .map(|(index, (s, e))| {
+            let resolution = if rng.random_bool(0.6) { 0.05 } else { 0.1 };
+            let noise_seed = rng.random::<u64>();
+            let start = reference[s];
+            let rebased: Vec<Pose2> = reference[s..e]
+                .iter()
+                .map(|p| start.inverse() * p)
+                .collect();
+            let odometry = perturb(&rebased, &options.odom_noise, noise_seed);
+            let mut slam = GridSlam::new(
+                SlamOptions {
+                    resolution,
+                    ..SlamOptions::for_logs()
+                },
+                recording.layout,
+            );
+            for ((time, _, ranges), odo) in recording.scans[s..e].iter().zip(&odometry) {
+                slam.process(*time, odo, ranges, None);
+            }
+            let trajectory: Vec<Pose2> = slam.trajectory().iter().map(|p| p.pose).collect();
+            let piece_reference = reference[s..e].to_vec();
+            let (frame_in_log, fit_residual_m) = fit_frame(&trajectory, &piece_reference, None);
+            PieceMap {
+                building: building.to_string(),
+                index,
+                scans: (s, e),
+                map: slam.map().expect("a piece has scans").cropped(1),
+                trajectory,
+                reference: piece_reference,
+                frame_in_log,
+                fit_residual_m,
+            }
+        })
+        .collect()
+}
+
+/// Scans of `piece` whose corrected pose lies within `reach` metres of one of `other`'s.
+fn scans_near(piece: &PieceMap, other: &PieceMap, reach: f64) -> Vec<usize> {
+    let reach_sq = reach * reach;
+    piece
+        .reference
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| {
+            other
+                .reference
+                .iter()
+                .any(|q| (p.translation.vector - q.translation.vector).norm_squared() <= reach_sq)
+        })
+        .map(|(i, _)| i)
+        .collect()
+}
+
+/// How far (m) the scans of two pieces may be apart and still look at the same walls.
+const SHARED_REACH_M: f64 = 4.0;
+/// A fit residual (m RMS) above which a piece's SLAM map is taken as broken near the shared area.
+pub const BROKEN_LOCAL_RESIDUAL_M: f64 = 0.25;
+/// How far the refinement of the truth on the maps' walls may move it and still be trusted.
+const TRUSTED_REFINEMENT_DEG: f64 = 1.5;
+const TRUSTED_REFINEMENT_M: f64 = 0.3;
+
+/// A pair of piece maps and what is known of it.
+#[derive(Debug, Clone)]
+pub struct RealCase {
+    /// Index of the first piece (the reference frame) in the piece list.
+    pub a: usize,
+    /// Index of the second.
+    pub b: usize,
+    /// Pose of B's frame in A's frame; `None` for different buildings.
+    pub truth: Option<Pose2>,
+    /// Share of the smaller map's known area that the other also knows, under the truth.
+    pub overlap: f64,
+    /// RMS fit residual (m) of each piece over the scans near the shared area.
+    pub local_residual_m: (f64, f64),
+    /// How far refining the fitted truth on the maps' walls moved it (degrees, m at B's centre);
+    /// `None` when no refinement stayed within 1.5° and 0.3 m of the fit (the fit is the truth).
+    pub refinement: Option<(f64, f64)>,
+    /// A piece's SLAM broke near the shared area: not the merger's case.
+    pub broken: bool,
+}
+
+/// The known cells' centroid of `map`, in its frame.
+fn known_centroid(map: &OccupancyGrid) -> Point2<f64> {
+    let g = map.geometry();
+    let (mut sum, mut n) = (nalgebra::Vector2::zeros(), 0usize);
+    for i in 0..g.len() {
+        if map.state(i) != CellState::Unknown {
+            let (c, r) = g.col_row(i);
+            sum += g.cell_center(c, r).coords;
+            n += 1;
+        }
+    }
+    Point2::from(sum / n.max(1) as f64)
+}
+
+/// Cell size at which overlaps are measured (m).
+const OVERLAP_CELL_M: f64 = 0.1;
+
+/// The share of the smaller map's known area that the other also knows when B's frame has pose
+/// `b_in_a` in A's frame.
+pub fn known_overlap(a: &OccupancyGrid, b: &OccupancyGrid, b_in_a: &Pose2) -> f64 {
+    let a_coarse = axis_aligned(a, OVERLAP_CELL_M);
+    let known = |states: &[CellState]| states.iter().filter(|s| **s != CellState::Unknown).count();
+    let a_states = a_coarse.states();
+    let b_own = known(&axis_aligned(b, OVERLAP_CELL_M).states());
+    let b_on_a = PlacedGrid {
+        grid: b,
+        pose: *b_in_a,
+    }
+    .states_on(a_coarse.geometry());
+    let both = a_states
+        .iter()
+        .zip(&b_on_a)
+        .filter(|(x, y)| **x != CellState::Unknown && **y != CellState::Unknown)
+        .count();
+    both as f64 / known(&a_states).min(b_own).max(1) as f64
+}
+
+/// The errors (degrees, metres at B's known centroid) of `found` against `truth`.
+fn errors(found: &Pose2, truth: &Pose2, b_centre: &Point2<f64>) -> (f64, f64) {
+    let (_, _, ft) = xy_theta(found);
+    let (_, _, tt) = xy_theta(truth);
+    (
+        angle_distance(ft, tt).to_degrees(),
+        (found * b_centre - truth * b_centre).norm(),
+    )
+}
+
+/// The cases of one log's pieces (`pieces`, all of one building): every pair.
+pub fn same_building_cases(
+    pieces: &[PieceMap],
+    offset: usize,
+    options: &AlignOptions,
+) -> Vec<RealCase> {
+    let mut out = Vec::new();
+    for i in 0..pieces.len() {
+        for j in i + 1..pieces.len() {
+            let (pa, pb) = (&pieces[i], &pieces[j]);
+            let near_a = scans_near(pa, pb, SHARED_REACH_M);
+            let near_b = scans_near(pb, pa, SHARED_REACH_M);
+            let (fa, ra) = fit_frame(&pa.trajectory, &pa.reference, Some(&near_a));
+            let (fb, rb) = fit_frame(&pb.trajectory, &pb.reference, Some(&near_b));
+            let fitted = fa.inverse() * fb;
+            let centre = known_centroid(&pb.map);
+            // The fit refined on the maps' walls: searched around (±1 m, ±5°) and refined as the
+            // aligner refines, the best fit kept among the hypotheses near enough to be trusted.
+            let refined = align_near(&pa.map, &pb.map, options, &fitted)
+                .hypotheses
+                .into_iter()
+                .map(|h| (errors(&h.transform, &fitted, &centre), h))
+                .filter(|(moved, _)| {
+                    moved.0 <= TRUSTED_REFINEMENT_DEG && moved.1 <= TRUSTED_REFINEMENT_M
+                })
+                .max_by(|x, y| x.1.fit.total_cmp(&y.1.fit));
+            let (truth, refinement) = match refined {
+                Some((moved, h)) => (h.transform, Some(moved)),
+                None => (fitted, None),
+            };
+            let res = pa
+                .map
+                .geometry()
+                .resolution()
+                .max(pb.map.geometry().resolution());
+            out.push(RealCase {
+                a: offset + i,
+                b: offset + j,
+                overlap: known_overlap(&pa.map, &pb.map, &truth),
+                truth: Some(truth),
+                local_residual_m: (ra, rb),
+                refinement,
+                broken: ra > BROKEN_LOCAL_RESIDUAL_M.max(2.0 * res)
+                    || rb > BROKEN_LOCAL_RESIDUAL_M.max(2.0 * res),
+            });
+        }
+    }
+    out
+}
+
+/// The overlap bands of the report.
+pub const BANDS: [(f64, f64); 4] = [(0.0, 0.1), (0.1, 0.3), (0.3, 0.6), (0.6, 1.01)];
+/// The band of pairs of different buildings.
+pub const DIFFERENT: &str = "different buildings";
+
+fn band_name(case: &RealCase) -> String {
+    match case.truth {
+        None => DIFFERENT.into(),
+        Some(_) => BANDS
+            .iter()
+            .find(|(lo, hi)| case.overlap >= *lo && case.overlap < *hi)
+            .map_or("other".into(), |(lo, hi)| {
+                format!("{:.0}-{:.0}%", lo * 100.0, (hi * 100.0).min(100.0))
+            }),
+    }
+}
+
+/// How one case came out.
+#[derive(Debug, Clone, Serialize)]
+pub struct RealCaseResult {
+    /// The first piece, e.g. `intel/0`.
+    pub a: String,
+    /// The second piece.
+    pub b: String,
+    /// The pieces' cell sizes (m).
+    pub resolutions: (f64, f64),
+    /// Overlap band, or `different buildings`.
+    pub band: String,
+    /// Share of the smaller map's known area the other knows too, under the truth.
+    pub overlap: f64,
+    /// A piece's SLAM map broke near the shared area: reported apart.
+    pub broken: bool,
+    /// The pieces' fit residuals near the shared area (m RMS).
+    pub local_residual_m: (f64, f64),
+    /// How far refining the truth on the walls moved it (degrees, m), when it was refined.
+    pub truth_refinement: Option<(f64, f64)>,
+    /// What happened.
+    pub outcome: Outcome,
+    /// The aligner's verdict.
+    pub status: AlignStatus,
+    /// Its reason.
+    pub reason: String,
+    /// Rotation error of a merge (degrees).
+    pub rotation_error_deg: Option<f64>,
+    /// Translation error of a merge where B's centre lands (m).
+    pub translation_error_m: Option<f64>,
+    /// That error in cells of the coarser map.
+    pub translation_error_cells: Option<f64>,
+    /// A wrong merge in the right place: beyond the tolerance, within [`NEAR_MISS_DEG`] and
+    /// [`NEAR_MISS_CELLS`] of the truth (imprecise, or a truth the fit could not pin down: not an
+    /// alias).
+    pub near_miss: bool,
+    /// Alignment time (ms).
+    pub millis: f64,
+    /// The best hypothesis.
+    pub best: Option<Hypothesis>,
+    /// Rank of the first hypothesis within tolerance of the truth, if any.
+    pub truth_rank: Option<usize>,
+    /// The truth's own figures: refined from itself and verified (not timed).
+    pub truth_fit: Option<Hypothesis>,
+    /// The truth (pose of B's frame in A's frame: x, y, θ), if the pieces share a building.
+    pub truth: Option<[f64; 3]>,
+}
+
+/// Aligns one case and judges it.
+pub fn run_case(case: &RealCase, pieces: &[PieceMap], options: &AlignOptions) -> RealCaseResult {
+    let (pa, pb) = (&pieces[case.a], &pieces[case.b]);
+    let started = Instant::now();
+    let alignment = align(&pa.map, &pb.map, options, None);
+    let millis = started.elapsed().as_secs_f64() * 1e3;
+    let cell = pa
+        .map
+        .geometry()
+        .resolution()
+        .max(pb.map.geometry().resolution());
+    let centre = known_centroid(&pb.map);
+    let judge = |found: &Pose2| case.truth.map(|t| errors(found, &t, &centre));
+    let succeeds = |(rot, trans): (f64, f64)| rot <= SUCCESS_DEG && trans <= SUCCESS_CELLS * cell;
+    let (outcome, err) = match alignment.transform() {
+        Some(found) => match judge(&found) {
+            Some(e) if succeeds(e) => (Outcome::Success, Some(e)),
+            e => (Outcome::WrongMerge, e),
+        },
+        None => (Outcome::Refused, None),
+    };
+    let truth_rank = alignment
+        .hypotheses
+        .iter()
+        .position(|h| judge(&h.transform).is_some_and(succeeds));
+    let truth_fit = case
+        .truth
+        .and_then(|t| refine_at(&pa.map, &pb.map, options, &t));
+    RealCaseResult {
+        a: pa.name(),
+        b: pb.name(),
+        resolutions: (
+            pa.map.geometry().resolution(),
+            pb.map.geometry().resolution(),
+        ),
+        band: band_name(case),
+        overlap: case.overlap,
+        broken: case.broken,
+        local_residual_m: case.local_residual_m,
+        truth_refinement: case.refinement,
+        outcome,
+        status: alignment.status,
+        reason: alignment.reason.clone(),
+        rotation_error_deg: err.map(|e| e.0),
+        translation_error_m: err.map(|e| e.1),
+        translation_error_cells: err.map(|e| e.1 / cell),
+        near_miss: outcome == Outcome::WrongMerge
+            && err.is_some_and(|(rot, trans)| {
+                rot <= NEAR_MISS_DEG && trans <= NEAR_MISS_CELLS * cell
+            }),
+        millis,
+        best: alignment.hypotheses.first().copied(),
+        truth_rank,
+        truth_fit,
+        truth: case.truth.map(|t| {
+            let (x, y, th) = xy_theta(&t);
+            [x, y, th]
+        }),
+    }
+}
+
+/// The logs of `dir`: every `*.log` and `*.log.gz`, sorted by name.
+pub fn logs_in(dir: &Path) -> Result<Vec<PathBuf>> {
+    let entries = std::fs::read_dir(dir)
+        .map_err(|e| Error::bad_input(dir, format!("cannot read the folder: {e}")))?;
+    let mut logs: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+            name.ends_with(".log") || name.ends_with(".log.gz")
+        })
+        .collect();
+    logs.sort();
+    if logs.is_empty() {
+        return Err(Error::bad_input(
+            dir,
+            "no CARMEN log (*.log, *.log.gz) in this folder",
+        ));
+    }
+    Ok(logs)
+}
+
+/// A log's building name: its file name without `-corrected`, `.gz` and `.log`.
+pub fn building_of(log: &Path) -> String {
+    let name = log.file_name().and_then(|n| n.to_str()).unwrap_or("log");
+    name.trim_end_matches(".gz")
+        .trim_end_matches(".log")
+        .trim_end_matches("-corrected")
+        .to_string()
+}
+
+/// The 64-bit FNV-1a hash of `text`: a seed that stays the same across runs and platforms.
+fn fnv1a(text: &str) -> u64 {
+    text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+/// Every piece of every log and every case: the pairs of each building's pieces, and
+/// `different_per_log` pairs of pieces of a building and of another.
+pub fn build(
+    logs: &[PathBuf],
+    options: &LogBenchmarkOptions,
+) -> Result<(Vec<PieceMap>, Vec<RealCase>)> {
+    let mut pieces: Vec<PieceMap> = Vec::new();
+    let mut cases = Vec::new();
+    let mut ranges = Vec::new();
+    for log in logs {
+        let recording = read_recording(log, None, None)?;
+        let building = building_of(log);
+        // Seeded by the building's name: another log in the folder changes no log's pieces.
+        let mut rng =
+            ChaCha8Rng::seed_from_u64(options.seed.wrapping_mul(1_000_003) ^ fnv1a(&building));
+        let mine = pieces_of(&building, &recording, options, &mut rng);
+        let offset = pieces.len();
+        cases.extend(same_building_cases(&mine, offset, &options.align));
+        ranges.push(offset..offset + mine.len());
+        pieces.extend(mine);
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(options.seed ^ 0x0d1f_f3e7);
+    for (k, own) in ranges.iter().enumerate() {
+        for n in 0..options.different_per_log {
+            let other = &ranges[(k + 1 + n % (ranges.len().max(2) - 1)) % ranges.len()];
+            if other == own {
+                continue;
+            }
+            cases.push(RealCase {
+                a: rng.random_range(own.clone()),
+                b: rng.random_range(other.clone()),
+                truth: None,
+                overlap: 0.0,
+                local_residual_m: (0.0, 0.0),
+                refinement: None,
+                broken: false,
+            });
+        }
+    }
+    Ok((pieces, cases))
+}
+
+/// Counts of one group of cases (a band or a building), broken cases apart.
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct RealSummary {
+    /// The band or the building.
+    pub group: String,
+    /// Cases whose SLAM maps hold (the merger's cases).
+    pub cases: usize,
+    /// Merged within the tolerance.
+    pub success: usize,
+    /// Merged wrong (or merged different buildings).
+    pub wrong: usize,
+    /// Not merged.
+    pub refused: usize,
+    /// Of the refusals, those where two distinct transforms passed.
+    pub ambiguous: usize,
+    /// Success share (for different buildings: refusal share).
+    pub rate: f64,
+    /// Cases left out because a piece's SLAM map broke near the shared area.
+    pub broken: usize,
+    /// Median alignment time (ms) over the cases counted.
+    pub median_ms: f64,
+}
+
+/// Per-group counts of `results`, grouped by `key`.
+pub fn summarise_by(
+    results: &[RealCaseResult],
+    key: impl Fn(&RealCaseResult) -> String,
+) -> Vec<RealSummary> {
+    let mut keys: Vec<String> = results.iter().map(&key).collect();
+    keys.sort();
+    keys.dedup();
+    keys.into_iter()
+        .map(|k| {
+            let group: Vec<&RealCaseResult> = results.iter().filter(|r| key(r) == k).collect();
+            let counted: Vec<&&RealCaseResult> = group.iter().filter(|r| !r.broken).collect();
+            let count = |o: Outcome| counted.iter().filter(|r| r.outcome == o).count();
+            let different = counted.iter().all(|r| r.band == DIFFERENT);
+            let (success, wrong, refused) = (
+                count(Outcome::Success),
+                count(Outcome::WrongMerge),
+                count(Outcome::Refused),
+            );
+            let mut times: Vec<f64> = counted.iter().map(|r| r.millis).collect();
+            times.sort_by(f64::total_cmp);
+            RealSummary {
+                group: k,
+                cases: counted.len(),
+                success,
+                wrong,
+                refused,
+                ambiguous: counted
+                    .iter()
+                    .filter(|r| r.outcome == Outcome::Refused && r.status == AlignStatus::Ambiguous)
+                    .count(),
+                rate: if different { refused } else { success } as f64
+                    / counted.len().max(1) as f64,
+                broken: group.len() - counted.len(),
+                median_ms: times.get(times.len() / 2).copied().unwrap_or(0.0),
+            }
+        })
+        .collect()
+}
+
+/// A case as the comparison script reads it (`cases.json` of `--save-cases`).
+#[derive(Debug, Clone, Serialize)]
+pub struct SavedCase {
+    /// The first map's YAML, relative to the folder.
+    pub a: String,
+    /// The second map's YAML.
+    pub b: String,
+    /// Pose of B's frame in A's frame (x, y, θ), or `None` for different buildings.
+    pub truth: Option<[f64; 3]>,
+    /// The band of the report.
+    pub band: String,
+    /// The building of A (the group of the report).
+    pub building: String,
+    /// Left out of the counts.
+    pub broken: bool,
+    /// Where B's translation error is measured: B's known centroid in B's frame.
+    pub b_centre: [f64; 2],
+    /// Cell size of the coarser map (m): the tolerance is 3 of them.
+    pub cell: f64,
+}
+
+/// Writes every piece map (`maps/<building>_<index>.yaml` + image) and `cases.json` into `dir`,
+/// so that another merger can be run on the same pairs.
+pub fn save_cases(
+    dir: &Path,
+    pieces: &[PieceMap],
+    cases: &[RealCase],
+    results: &[RealCaseResult],
+) -> Result<()> {
+    let file = |p: &PieceMap| format!("maps/{}_{}.yaml", p.building, p.index);
+    for p in pieces {
+        MapServerMap::from_occupancy(&p.map).save(&dir.join(file(p)), None)?;
+    }
+    let saved: Vec<SavedCase> = cases
+        .iter()
+        .zip(results)
+        .map(|(c, r)| {
+            let (pa, pb) = (&pieces[c.a], &pieces[c.b]);
+            let centre = known_centroid(&pb.map);
+            SavedCase {
+                a: file(pa),
+                b: file(pb),
+                truth: r.truth,
+                band: r.band.clone(),
+                building: pa.building.clone(),
+                broken: c.broken,
+                b_centre: [centre.x, centre.y],
+                cell: pa
+                    .map
+                    .geometry()
+                    .resolution()
+                    .max(pb.map.geometry().resolution()),
+            }
+        })
+        .collect();
+    crate::io::atomic::write_json(&dir.join("cases.json"), &saved)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_rigid_fit_recovers_a_known_transform_and_reports_the_noise_left() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..20 {
+            let truth = pose(
+                rng.random_range(-20.0..20.0),
+                rng.random_range(-20.0..20.0),
+                rng.random_range(-3.1..3.1),
+            );
+            let from: Vec<Point2<f64>> = (0..50)
+                .map(|_| Point2::new(rng.random_range(-10.0..10.0), rng.random_range(-5.0..5.0)))
+                .collect();
+            let exact: Vec<Point2<f64>> = from.iter().map(|p| truth * p).collect();
+            let (fitted, residual) = fit_rigid(&from, &exact).unwrap();
+            let (e_rot, e_at) = errors(&fitted, &truth, &Point2::new(3.0, 1.0));
+            assert!(e_rot < 1e-9 && e_at < 1e-9 && residual < 1e-9);
+            let noisy: Vec<Point2<f64>> = exact
+                .iter()
+                .map(|p| {
+                    p + nalgebra::Vector2::new(
+                        rng.random_range(-0.1..0.1),
+                        rng.random_range(-0.1..0.1),
+                    )
+                })
+                .collect();
+            let (fitted, residual) = fit_rigid(&from, &noisy).unwrap();
+            let (e_rot, e_at) = errors(&fitted, &truth, &Point2::new(3.0, 1.0));
+            assert!(e_rot < 0.5 && e_at < 0.05, "{e_rot}° {e_at} m");
+            // Uniform on ±0.1 per axis: RMS distance √(2 · 0.01 / 3) ≈ 0.082.
+            assert!((0.06..0.1).contains(&residual), "{residual}");
+        }
+    }
+
+    #[test]
+    fn the_cuts_are_contiguous_pieces_of_a_quarter_to_near_half_of_the_log() {
+        for seed in 0..50 {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let n = 900;
+            let pieces = cuts(n, &mut rng);
+            assert!((3..=4).contains(&pieces.len()));
+            assert_eq!(pieces[0].0, 0);
+            assert_eq!(pieces.last().unwrap().1, n);
+            for (s, e) in &pieces {
+                let share = (e - s) as f64 / n as f64;
+                assert!((0.249..=0.451).contains(&share), "{share}");
+            }
+            assert!(pieces.windows(2).all(|w| w[0].0 < w[1].0));
+        }
+    }
+}

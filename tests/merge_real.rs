@@ -1,0 +1,146 @@
+//! The merge engine on real partial maps: pieces of two shared CARMEN logs, each piece mapped by
+//! this project's SLAM from its own start with its own odometry noise, the truth from the logs'
+//! corrected poses (`mrmap::evaluate::log_pieces`). Skipped where the shared data is absent.
+
+use mrmap::evaluate::log_pieces::{
+    DEFAULT_NOISE, LogBenchmarkOptions, PieceMap, RealCase, RealCaseResult, build, run_case,
+};
+use mrmap::merge::AlignOptions;
+use mrmap::merge::evaluation::{NEAR_MISS_CELLS, NEAR_MISS_DEG, Outcome};
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+fn laser(name: &str) -> Option<PathBuf> {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data/laser")
+        .join(format!("{name}-corrected.log.gz"));
+    p.exists().then_some(p)
+}
+
+/// One seed of the benchmark: its pieces, its cases and how each came out.
+type Run = (Vec<PieceMap>, Vec<RealCase>, Vec<RealCaseResult>);
+
+/// Two buildings (a castle, a convention centre) whose pieces this project's SLAM maps without
+/// breaking (in others, loops the SLAM does not close yet break a third of the pieces: issue 17),
+/// two seeds of cuts and noise: every piece, every case, every result. Made once for all the
+/// tests of this file.
+fn benchmark() -> Option<&'static [Run]> {
+    static RUNS: OnceLock<Option<Vec<Run>>> = OnceLock::new();
+    RUNS.get_or_init(|| {
+        let logs = vec![laser("belgioioso")?, laser("edmonton")?];
+        let runs = (1..=2)
+            .map(|seed| {
+                let options = LogBenchmarkOptions {
+                    seed,
+                    odom_noise: DEFAULT_NOISE,
+                    different_per_log: 3,
+                    align: AlignOptions::default(),
+                };
+                let (pieces, cases) = build(&logs, &options).expect("the shared logs read");
+                let results = cases
+                    .iter()
+                    .map(|c| run_case(c, &pieces, &options.align))
+                    .collect();
+                (pieces, cases, results)
+            })
+            .collect();
+        Some(runs)
+    })
+    .as_deref()
+}
+
+fn results() -> Vec<&'static RealCaseResult> {
+    benchmark()
+        .map(|runs| runs.iter().flat_map(|(_, _, r)| r).collect())
+        .unwrap_or_default()
+}
+
+#[test]
+fn piece_maps_of_one_real_log_merge_within_the_tolerance() {
+    let all = results();
+    if all.is_empty() {
+        return;
+    }
+    let overlapping: Vec<_> = all
+        .iter()
+        .filter(|r| r.truth.is_some() && !r.broken && r.overlap >= 0.3)
+        .collect();
+    assert!(overlapping.len() >= 6, "{} cases", overlapping.len());
+    let merged = overlapping
+        .iter()
+        .filter(|r| r.outcome == Outcome::Success)
+        .count();
+    // The engine before the drift tolerance merged about 4 in 10 of such pairs.
+    assert!(
+        merged * 4 >= overlapping.len() * 3,
+        "{merged} of {} pairs overlapping by 30 % or more merged: {:#?}",
+        overlapping.len(),
+        overlapping
+            .iter()
+            .filter(|r| r.outcome != Outcome::Success)
+            .map(|r| (&r.a, &r.b, &r.reason))
+            .collect::<Vec<_>>()
+    );
+    // A merge may miss the tolerance where the truth itself is uncertain, never by an alias.
+    for r in all.iter().filter(|r| r.truth.is_some() && !r.broken) {
+        if r.outcome == Outcome::WrongMerge {
+            let (rot, cells) = (
+                r.rotation_error_deg.unwrap(),
+                r.translation_error_cells.unwrap(),
+            );
+            assert!(
+                rot <= NEAR_MISS_DEG && cells <= NEAR_MISS_CELLS,
+                "{} + {}: {rot:.2}°, {cells:.1} cells",
+                r.a,
+                r.b
+            );
+        }
+    }
+}
+
+#[test]
+fn piece_maps_of_different_buildings_are_refused() {
+    let all = results();
+    let different: Vec<_> = all.iter().filter(|r| r.truth.is_none()).collect();
+    if all.is_empty() {
+        return;
+    }
+    assert!(different.len() >= 8, "{} cases", different.len());
+    for r in different {
+        assert_eq!(
+            r.outcome,
+            Outcome::Refused,
+            "{} + {}: {}",
+            r.a,
+            r.b,
+            r.reason
+        );
+    }
+}
+
+#[test]
+fn most_piece_maps_fit_the_corrected_poses_and_few_cases_are_set_apart() {
+    let Some(runs) = benchmark() else {
+        return;
+    };
+    let mut residuals: Vec<f64> = runs
+        .iter()
+        .flat_map(|(pieces, _, _)| pieces.iter().map(|p| p.fit_residual_m))
+        .collect();
+    residuals.sort_by(f64::total_cmp);
+    let median = residuals[residuals.len() / 2];
+    assert!(
+        median < 0.2,
+        "median fit residual {median:.3} m: {residuals:?}"
+    );
+    let same: Vec<&RealCase> = runs
+        .iter()
+        .flat_map(|(_, cases, _)| cases.iter().filter(|c| c.truth.is_some()))
+        .collect();
+    let broken = same.iter().filter(|c| c.broken).count();
+    assert!(
+        broken * 3 <= same.len(),
+        "{broken} of {} cases broken",
+        same.len()
+    );
+}
