@@ -377,15 +377,7 @@ fn evaluate_merge(
     let names: Vec<&str> = sources.iter().map(|s| s.name.as_str()).collect();
     eprintln!("sources: {}", names.join(", "));
     let all = cases(&sources, per_band, different, seed);
-    let bar = indicatif::ProgressBar::new(all.len() as u64);
-    let results: Vec<_> = all
-        .iter()
-        .map(|c| {
-            bar.inc(1);
-            run_case(c, options)
-        })
-        .collect();
-    bar.finish_and_clear();
+    let results = with_progress(&all, |c| run_case(c, options));
     let summary = summarise(&results);
     let by_source = summarise_sources(&results);
     for (title, table) in [("band", &summary), ("source", &by_source)] {
@@ -448,6 +440,20 @@ fn evaluate_merge(
     Ok(())
 }
 
+/// `f` of every item, with a progress bar on stderr.
+fn with_progress<T, R>(items: &[T], f: impl Fn(&T) -> R) -> Vec<R> {
+    let bar = indicatif::ProgressBar::new(items.len() as u64);
+    let out = items
+        .iter()
+        .map(|item| {
+            bar.inc(1);
+            f(item)
+        })
+        .collect();
+    bar.finish_and_clear();
+    out
+}
+
 fn evaluate_logs(
     dir: &Path,
     options: &mrmap::evaluate::log_pieces::LogBenchmarkOptions,
@@ -470,15 +476,8 @@ fn evaluate_logs(
             .join(", ")
     );
     let (pieces, cases) = build(&logs, options)?;
-    let bar = indicatif::ProgressBar::new(cases.len() as u64);
-    let results: Vec<RealCaseResult> = cases
-        .iter()
-        .map(|c| {
-            bar.inc(1);
-            run_case(c, &pieces, &options.align)
-        })
-        .collect();
-    bar.finish_and_clear();
+    let results: Vec<RealCaseResult> =
+        with_progress(&cases, |c| run_case(c, &pieces, &options.align));
     let by_band = summarise_by(&results, |r| r.band.clone());
     let by_building = summarise_by(&results, |r| {
         if r.band == log_pieces::DIFFERENT {

@@ -307,6 +307,11 @@ const FREE_BEYOND: f64 = 1.5;
 /// tolerance (the real-map benchmark's tolerant merges score 18 m and more; the synthetic
 /// harness's aliases that only the tolerance lets pass, 6–8 m).
 const TOLERANT_SCORE_FACTOR: f64 = 2.0;
+/// Rigid figures below which the drift tolerance is not tried: a bend of a few centimetres
+/// leaves most cells agreeing and most walls matched (the real-map benchmark's right transforms
+/// have acceptance 0.92–0.99 and wall match 0.72–0.94 counted rigidly).
+const TOLERANT_MIN_ACCEPTANCE: f64 = 0.85;
+const TOLERANT_MIN_WALL_MATCH: f64 = 0.6;
 const NO_PRIOR: MotionPrior = MotionPrior {
     sigma_m: 1e9,
     sigma_rad: 1e9,
@@ -748,7 +753,7 @@ impl<'a> Pair<'a> {
 
 /// The verification figures of the evidence for `transform`.
 fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hypothesis {
-    let (rigid, e) = verifier.rigid_and_drift_tolerant_evidence(transform);
+    let rigid = verifier.evidence(transform);
     let constraint_m = verifier.constraint_m(transform);
     let passes = |e: &super::verify::Evidence, min_score_m: f64| {
         let score = e.net_wall_m().max(0.0);
@@ -762,13 +767,23 @@ fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hyp
     };
     // The tolerance is freedom to explain disagreement away: a verdict that rests on it must
     // rest on more shared wall.
-    let factor = if options.drift == DriftTolerance::RIGID {
-        1.0
-    } else {
-        TOLERANT_SCORE_FACTOR
-    };
-    let (valid, score) = passes(&e, factor * options.min_score_m);
     let (rigid_valid, rigid_score) = passes(&rigid, options.min_score_m);
+    // The tolerant count is paid for only where a verdict may read it: a hypothesis that passes
+    // rigidly makes the verdict rigid, and one whose cells disagree wholesale is no drift.
+    let hopeless = rigid.agreement.acceptance() < TOLERANT_MIN_ACCEPTANCE
+        || rigid.wall_match() < TOLERANT_MIN_WALL_MATCH;
+    let e = if rigid_valid || hopeless {
+        rigid
+    } else {
+        verifier.drift_tolerant_from(rigid, transform)
+    };
+    let (valid, score) = if rigid_valid {
+        (rigid_valid, rigid_score)
+    } else if options.drift == DriftTolerance::RIGID {
+        passes(&e, options.min_score_m)
+    } else {
+        passes(&e, TOLERANT_SCORE_FACTOR * options.min_score_m)
+    };
     let (matched_wall_m, contradicting_wall_m) = (e.matched_wall_m(), e.contradicting_wall_m());
     let acceptance = e.agreement.acceptance();
     let wall_match = e.wall_match();

@@ -12,6 +12,15 @@
 //! least constrained direction (the degeneracy test of point-to-line registration). Everything
 //! is counted in cells of one size and reported in metres, so that the thresholds hold across
 //! resolutions.
+//!
+//! Two SLAM runs of one building never agree cell for cell: each bends its map a little (a wall
+//! lands 10–20 cm from the other map's copy, in its free space), doubles a wall it saw twice, or
+//! maps a person walking by. On the real-map benchmark such "contradictions" came to 10–40 m
+//! against 60–330 m of shared wall at right transforms, and sank the net score. So the walls are
+//! also counted with a [`DriftTolerance`]: tile by tile under each tile's own small shift (a bend
+//! is a shift locally), a wall beside its own map's matched wall being that wall's copy, small
+//! blobs contradicting nothing. The aligner reads these figures only when no hypothesis passes
+//! the rigid count, and asks more of them (see `align`).
 
 use super::acceptance::{Agreement, CellMap};
 use crate::grid::distance::squared_distance_transform;
@@ -234,8 +243,8 @@ pub struct Verifier<'a> {
     shift_cost_cells: f64,
     drift: DriftTolerance,
     /// Wall cells of small isolated blobs (a person walking by): they contradict nothing.
-    lone_a: Vec<bool>,
-    lone_b: Vec<bool>,
+    /// Built on the first drift-tolerant count: most verifiers never make one.
+    lone: std::sync::OnceLock<(Vec<bool>, Vec<bool>)>,
     b_known: Vec<KnownCell>,
     /// Built on the first [`Self::constraint_m`]: a search's verifier never asks.
     b_walls: std::sync::OnceLock<Vec<WallCell>>,
@@ -309,8 +318,7 @@ impl<'a> Verifier<'a> {
             doubled_cells: (drift.doubled_m / res).round() as i32,
             shift_cost_cells: drift.shift_cost_m / res,
             drift,
-            lone_a: lone_walls(a, drift.lone_blob_m),
-            lone_b: lone_walls(b, drift.lone_blob_m),
+            lone: std::sync::OnceLock::new(),
             b_known,
             b_walls: std::sync::OnceLock::new(),
         }
@@ -351,11 +359,16 @@ impl<'a> Verifier<'a> {
         self.rigid_and_drift_tolerant_evidence(b_in_a).1
     }
 
-    /// [`Self::evidence`] and [`Self::drift_tolerant_evidence`] of `b_in_a`, at the cost of one.
+    /// [`Self::evidence`] and [`Self::drift_tolerant_evidence`] of `b_in_a`.
     pub fn rigid_and_drift_tolerant_evidence(&self, b_in_a: &Pose2) -> (Evidence, Evidence) {
         let rigid = self.evidence(b_in_a);
+        (rigid, self.drift_tolerant_from(rigid, b_in_a))
+    }
+
+    /// [`Self::drift_tolerant_evidence`] of `b_in_a`, given its rigid evidence.
+    pub fn drift_tolerant_from(&self, rigid: Evidence, b_in_a: &Pose2) -> Evidence {
         if self.drift == DriftTolerance::RIGID {
-            return (rigid, rigid);
+            return rigid;
         }
         let mut e = rigid;
         let (ga, gb) = (self.a.geometry(), self.b.geometry());
@@ -504,8 +517,14 @@ impl<'a> Verifier<'a> {
                 })
                 .count()
         };
-        sum[1] = doubled(&b_free, &matched_b, wb, hb, &self.lone_b);
-        sum[3] = doubled(&a_free, &matched_a, wa, ha, &self.lone_a);
+        let (lone_a, lone_b) = self.lone.get_or_init(|| {
+            (
+                lone_walls(self.a, self.drift.lone_blob_m),
+                lone_walls(self.b, self.drift.lone_blob_m),
+            )
+        });
+        sum[1] = doubled(&b_free, &matched_b, wb, hb, lone_b);
+        sum[3] = doubled(&a_free, &matched_a, wa, ha, lone_a);
         // What the shifts cost is paid in matched wall (both directions count half each).
         let paid = (2.0 * cost * shifted_tiles as f64).round() as usize;
         let (pay_b, pay_a) = (paid / 2, paid - paid / 2);
@@ -513,7 +532,7 @@ impl<'a> Verifier<'a> {
         e.b_walls_in_free = sum[1];
         e.a_walls_matched = sum[2].saturating_sub(pay_a);
         e.a_walls_in_free = sum[3];
-        (rigid, e)
+        e
     }
 
     /// The evidence for `b_in_a`, the pose of B's frame in A's frame.
