@@ -2,6 +2,8 @@
 //! this project's SLAM from its own start with its own odometry noise, the truth from the logs'
 //! corrected poses (`mrmap::evaluate::log_pieces`). Skipped where the shared data is absent.
 
+mod testenv;
+
 use mrmap::evaluate::log_pieces::{
     DEFAULT_NOISE, LogBenchmarkOptions, PieceMap, RealCase, RealCaseResult, build, run_case,
 };
@@ -143,4 +145,24 @@ fn most_piece_maps_fit_the_corrected_poses_and_few_cases_are_set_apart() {
         "{broken} of {} cases broken",
         same.len()
     );
+}
+
+#[test]
+fn the_real_benchmark_names_a_bad_folder_or_log_and_exits_2() {
+    let env = testenv::TestEnv::new();
+    let r = env.run(&["evaluate-merge", "--logs", "no/such/folder"]);
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    assert!(r.stderr.contains("no/such/folder"), "{}", r.stderr);
+    std::fs::create_dir(env.path().join("logs")).unwrap();
+    let r = env.run(&["evaluate-merge", "--logs", "logs"]);
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    assert!(r.stderr.contains("no CARMEN log"), "{}", r.stderr);
+    env.write("logs/broken.log", "FLASER 3 1 2\n");
+    let r = env.run(&["evaluate-merge", "--logs", "logs"]);
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    assert!(r.stderr.contains("broken.log: line 1"), "{}", r.stderr);
+    let r = env.run(&["evaluate-merge", "--save-cases", "out"]);
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    assert!(r.stderr.contains("only with --logs"), "{}", r.stderr);
+    assert!(!env.path().join("out").exists());
 }
