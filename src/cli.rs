@@ -129,7 +129,8 @@ pub enum Command {
         #[arg(long)]
         rigid: bool,
         /// Measure on real partial maps instead: each CARMEN log of this folder (e.g.
-        /// ../shared/data/laser) cut into 3-4 pieces, each mapped by its own SLAM run.
+        /// ../shared/data/laser) cut into 3-4 pieces, each mapped by its own SLAM run
+        /// (--different is then per log, at most 8; --per-band and --data do not apply).
         #[arg(long)]
         logs: Option<PathBuf>,
         /// With --logs: the odometry noise of every piece (a1,a2,a3,a4); default a quarter of

@@ -196,6 +196,13 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         }) => {
             let options = mrmap::merge::command::align_options(ambiguity_ratio, rigid)?;
             match logs {
+                Some(_) if data.is_some() => {
+                    return Err(mrmap::Error::bad_input(
+                        "--data",
+                        "not with --logs (the shared maps are for the synthetic harness)",
+                    )
+                    .into());
+                }
                 Some(dir) => {
                     let noise = odom_noise.as_deref().map(parse_noise).transpose()?;
                     let real = mrmap::evaluate::log_pieces::LogBenchmarkOptions {

@@ -161,6 +161,9 @@ fn the_real_benchmark_names_a_bad_folder_or_log_and_exits_2() {
     let r = env.run(&["evaluate-merge", "--logs", "logs"]);
     assert_eq!(r.code, 2, "{}", r.stderr);
     assert!(r.stderr.contains("broken.log: line 1"), "{}", r.stderr);
+    let r = env.run(&["evaluate-merge", "--logs", "logs", "--data", "maps"]);
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    assert!(r.stderr.contains("--data: not with --logs"), "{}", r.stderr);
     let r = env.run(&["evaluate-merge", "--save-cases", "out"]);
     assert_eq!(r.code, 2, "{}", r.stderr);
     assert!(r.stderr.contains("only with --logs"), "{}", r.stderr);
