@@ -765,24 +765,20 @@ fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hyp
             && constraint_m >= options.min_constraint_m;
         (valid, score)
     };
-    // The tolerance is freedom to explain disagreement away: a verdict that rests on it must
-    // rest on more shared wall.
     let (rigid_valid, rigid_score) = passes(&rigid, options.min_score_m);
     // The tolerant count is paid for only where a verdict may read it: a hypothesis that passes
     // rigidly makes the verdict rigid, and one whose cells disagree wholesale is no drift.
+    // Elsewhere the tolerant figures are the rigid ones.
     let hopeless = rigid.agreement.acceptance() < TOLERANT_MIN_ACCEPTANCE
         || rigid.wall_match() < TOLERANT_MIN_WALL_MATCH;
-    let e = if rigid_valid || hopeless {
-        rigid
-    } else {
-        verifier.drift_tolerant_from(rigid, transform)
-    };
-    let (valid, score) = if rigid_valid {
-        (rigid_valid, rigid_score)
-    } else if options.drift == DriftTolerance::RIGID {
-        passes(&e, options.min_score_m)
-    } else {
-        passes(&e, TOLERANT_SCORE_FACTOR * options.min_score_m)
+    let tolerant = (!rigid_valid && !hopeless && options.drift != DriftTolerance::RIGID)
+        .then(|| verifier.drift_tolerant_from(rigid, transform));
+    let e = tolerant.unwrap_or(rigid);
+    let (valid, score) = match tolerant {
+        // The tolerance is freedom to explain disagreement away: a verdict that rests on it
+        // must rest on more shared wall.
+        Some(t) => passes(&t, TOLERANT_SCORE_FACTOR * options.min_score_m),
+        None => (rigid_valid, rigid_score),
     };
     let (matched_wall_m, contradicting_wall_m) = (e.matched_wall_m(), e.contradicting_wall_m());
     let acceptance = e.agreement.acceptance();

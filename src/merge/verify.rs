@@ -223,6 +223,28 @@ fn lone_walls(map: &OccupancyGrid, size_m: f64) -> Vec<bool> {
 /// Half-width (cells) of the window a wall cell's direction is estimated over.
 const DIRECTION_RADIUS: i32 = 3;
 
+/// What the drift-tolerant count reads of the two maps besides their cells.
+struct DriftCells {
+    /// Wall cells (col, row) of each map.
+    a_walls: Vec<(i32, i32)>,
+    b_walls: Vec<(i32, i32)>,
+    /// Wall cells of small isolated blobs (a person walking by): they contradict nothing.
+    lone_a: Vec<bool>,
+    lone_b: Vec<bool>,
+}
+
+/// The occupied cells (col, row) of `map`.
+fn occupied_cells(map: &OccupancyGrid) -> Vec<(i32, i32)> {
+    let g = map.geometry();
+    (0..g.len())
+        .filter(|&i| map.state(i) == CellState::Occupied)
+        .map(|i| {
+            let (c, r) = g.col_row(i);
+            (c as i32, r as i32)
+        })
+        .collect()
+}
+
 /// The two maps on grids of one cell size, each with its walls' neighbourhoods.
 pub struct Verifier<'a> {
     a: &'a OccupancyGrid,
@@ -231,9 +253,6 @@ pub struct Verifier<'a> {
     near_a_wall: Vec<bool>,
     b_states: Vec<CellState>,
     near_b_wall: Vec<bool>,
-    /// Wall cells (col, row) of each map, for the drift-tolerant count.
-    a_wall_cells: Vec<(i32, i32)>,
-    b_wall_cells: Vec<(f64, f64)>,
     /// The shifts (A's cells) a tile may take, nearest first, and the tiles' side (cells).
     shifts: Vec<(i32, i32)>,
     tile_cells: i32,
@@ -242,9 +261,8 @@ pub struct Verifier<'a> {
     /// What a tile's shift costs (cells of matched wall).
     shift_cost_cells: f64,
     drift: DriftTolerance,
-    /// Wall cells of small isolated blobs (a person walking by): they contradict nothing.
     /// Built on the first drift-tolerant count: most verifiers never make one.
-    lone: std::sync::OnceLock<(Vec<bool>, Vec<bool>)>,
+    drift_cells: std::sync::OnceLock<DriftCells>,
     b_known: Vec<KnownCell>,
     /// Built on the first [`Self::constraint_m`]: a search's verifier never asks.
     b_walls: std::sync::OnceLock<Vec<WallCell>>,
@@ -268,10 +286,11 @@ impl<'a> Verifier<'a> {
         );
         let gb = b.geometry();
         let near_b_wall = near_walls(b);
+        let b_states = b.states();
         // Only B's known cells are ever compared; most of a saved map is not.
-        let b_known = b
-            .states()
-            .into_iter()
+        let b_known = b_states
+            .iter()
+            .copied()
             .enumerate()
             .filter(|(_, s)| *s != CellState::Unknown)
             .map(|(i, state)| {
@@ -284,16 +303,6 @@ impl<'a> Verifier<'a> {
                 }
             })
             .collect();
-        let wall_cells = |m: &OccupancyGrid| -> Vec<(i32, i32)> {
-            let g = m.geometry();
-            (0..g.len())
-                .filter(|&i| m.state(i) == CellState::Occupied)
-                .map(|i| {
-                    let (c, r) = g.col_row(i);
-                    (c as i32, r as i32)
-                })
-                .collect()
-        };
         let res = a.geometry().resolution();
         let reach = ((drift.shift_m / res).ceil() as i32).clamp(0, MAX_SHIFT_CELLS);
         let mut shifts: Vec<(i32, i32)> = (-reach..=reach)
@@ -306,19 +315,14 @@ impl<'a> Verifier<'a> {
             b,
             a_states: a.states(),
             near_a_wall: near_walls(a),
-            b_states: b.states(),
+            b_states,
             near_b_wall,
-            a_wall_cells: wall_cells(a),
-            b_wall_cells: wall_cells(b)
-                .into_iter()
-                .map(|(c, r)| (c as f64, r as f64))
-                .collect(),
             shifts,
             tile_cells: ((drift.tile_m / res).round() as i32).max(1),
             doubled_cells: (drift.doubled_m / res).round() as i32,
             shift_cost_cells: drift.shift_cost_m / res,
             drift,
-            lone: std::sync::OnceLock::new(),
+            drift_cells: std::sync::OnceLock::new(),
             b_known,
             b_walls: std::sync::OnceLock::new(),
         }
@@ -380,15 +384,25 @@ impl<'a> Verifier<'a> {
         let tile_of = |x: i32, y: i32| ((y / tile) * tiles_x + x / tile) as usize;
         let to_a = CellMap::new(ga, gb, b_in_a);
         let to_b = CellMap::new(gb, ga, &b_in_a.inverse());
-        // Where B's wall cell (c, r) lands in A's cells moved by `shift`, and what it meets.
-        let b_wall_in_a = |c: f64, r: f64, (dx, dy): (i32, i32)| -> Option<(i32, i32, Meets)> {
+        let cells = self.drift_cells.get_or_init(|| DriftCells {
+            a_walls: occupied_cells(self.a),
+            b_walls: occupied_cells(self.b),
+            lone_a: lone_walls(self.a, self.drift.lone_blob_m),
+            lone_b: lone_walls(self.b, self.drift.lone_blob_m),
+        });
+        // A's cell under the centre of B's cell (c, r), unshifted: what picks its tile.
+        let landing = |c: f64, r: f64| -> Option<(i32, i32)> {
             let (x, y) = to_a.coords(c, r);
-            let (x, y) = (x.floor() as i32 + dx, y.floor() as i32 + dy);
-            if x < 0 || y < 0 || x >= wa || y >= ha {
-                return None;
-            }
-            let ia = (y * wa + x) as usize;
-            Some((x, y, meets(self.a_states[ia], self.near_a_wall[ia])))
+            let (x, y) = (x.floor() as i32, y.floor() as i32);
+            (x >= 0 && y >= 0 && x < wa && y < ha).then_some((x, y))
+        };
+        let inside_a = |x: i32, y: i32| x >= 0 && y >= 0 && x < wa && y < ha;
+        // What a wall of B landing on A's cell (x, y) meets there.
+        let b_wall_meets = |x: i32, y: i32| -> Option<Meets> {
+            inside_a(x, y).then(|| {
+                let ia = (y * wa + x) as usize;
+                meets(self.a_states[ia], self.near_a_wall[ia])
+            })
         };
         // What A's wall cell (c, r) meets in B when B is moved by `shift` in A's cells.
         let a_wall_in_b = |c: i32, r: i32, (dx, dy): (i32, i32)| -> Option<Meets> {
@@ -403,20 +417,20 @@ impl<'a> Verifier<'a> {
         // Each tile's shift: the one (nearest first among equals) with the best net wall.
         let ns = self.shifts.len();
         let mut counts = vec![[0u32; 4]; tiles * ns];
-        for &(c, r) in &self.b_wall_cells {
-            let Some((x0, y0, _)) = b_wall_in_a(c, r, (0, 0)) else {
+        for &(c, r) in &cells.b_walls {
+            let Some((x0, y0)) = landing(c as f64, r as f64) else {
                 continue;
             };
             let t = tile_of(x0, y0) * ns;
-            for (k, &shift) in self.shifts.iter().enumerate() {
-                match b_wall_in_a(c, r, shift) {
-                    Some((.., Meets::Wall)) => counts[t + k][0] += 1,
-                    Some((.., Meets::Free)) => counts[t + k][1] += 1,
+            for (k, &(dx, dy)) in self.shifts.iter().enumerate() {
+                match b_wall_meets(x0 + dx, y0 + dy) {
+                    Some(Meets::Wall) => counts[t + k][0] += 1,
+                    Some(Meets::Free) => counts[t + k][1] += 1,
                     _ => {}
                 }
             }
         }
-        for &(c, r) in &self.a_wall_cells {
+        for &(c, r) in &cells.a_walls {
             let t = tile_of(c, r) * ns;
             for (k, &shift) in self.shifts.iter().enumerate() {
                 match a_wall_in_b(c, r, shift) {
@@ -450,14 +464,12 @@ impl<'a> Verifier<'a> {
             disagree: 0,
         };
         for cell in &self.b_known {
-            let (x, y) = to_a.coords(cell.col, cell.row);
-            let (x0, y0) = (x.floor() as i32, y.floor() as i32);
-            if x0 < 0 || y0 < 0 || x0 >= wa || y0 >= ha {
+            let Some((x0, y0)) = landing(cell.col, cell.row) else {
                 continue;
-            }
+            };
             let (dx, dy) = chosen[tile_of(x0, y0)];
             let (x, y) = (x0 + dx, y0 + dy);
-            if x < 0 || y < 0 || x >= wa || y >= ha {
+            if !inside_a(x, y) {
                 continue;
             }
             match self.a_states[(y * wa + x) as usize] {
@@ -474,20 +486,21 @@ impl<'a> Verifier<'a> {
         let mut matched_a = vec![false; self.a_states.len()];
         let (mut b_free, mut a_free) = (Vec::new(), Vec::new());
         let mut sum = [0usize; 4];
-        for &(c, r) in &self.b_wall_cells {
-            let Some((x0, y0, _)) = b_wall_in_a(c, r, (0, 0)) else {
+        for &(c, r) in &cells.b_walls {
+            let Some((x0, y0)) = landing(c as f64, r as f64) else {
                 continue;
             };
-            match b_wall_in_a(c, r, chosen[tile_of(x0, y0)]) {
-                Some((.., Meets::Wall)) => {
+            let (dx, dy) = chosen[tile_of(x0, y0)];
+            match b_wall_meets(x0 + dx, y0 + dy) {
+                Some(Meets::Wall) => {
                     sum[0] += 1;
-                    matched_b[r as usize * wb as usize + c as usize] = true;
+                    matched_b[(r * wb + c) as usize] = true;
                 }
-                Some((.., Meets::Free)) => b_free.push((c as i32, r as i32)),
+                Some(Meets::Free) => b_free.push((c, r)),
                 _ => {}
             }
         }
-        for &(c, r) in &self.a_wall_cells {
+        for &(c, r) in &cells.a_walls {
             match a_wall_in_b(c, r, chosen[tile_of(c, r)]) {
                 Some(Meets::Wall) => {
                     sum[2] += 1;
@@ -517,14 +530,8 @@ impl<'a> Verifier<'a> {
                 })
                 .count()
         };
-        let (lone_a, lone_b) = self.lone.get_or_init(|| {
-            (
-                lone_walls(self.a, self.drift.lone_blob_m),
-                lone_walls(self.b, self.drift.lone_blob_m),
-            )
-        });
-        sum[1] = doubled(&b_free, &matched_b, wb, hb, lone_b);
-        sum[3] = doubled(&a_free, &matched_a, wa, ha, lone_a);
+        sum[1] = doubled(&b_free, &matched_b, wb, hb, &cells.lone_b);
+        sum[3] = doubled(&a_free, &matched_a, wa, ha, &cells.lone_a);
         // What the shifts cost is paid in matched wall (both directions count half each).
         let paid = (2.0 * cost * shifted_tiles as f64).round() as usize;
         let (pay_b, pay_a) = (paid / 2, paid - paid / 2);
