@@ -93,5 +93,52 @@ fn per_scan(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, per_scan);
+/// A whole real log (Seattle, 241 scans of 361 beams, at a quarter of the default odometry noise)
+/// as `mrmap slam` maps it: with loop closure (the default) against the front end alone, the
+/// baseline. Skipped without `../shared/data`.
+fn whole_log(c: &mut Criterion) {
+    let log = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data/laser/seattle-corrected.log.gz");
+    if !log.exists() {
+        eprintln!("shared data missing: whole_log skipped");
+        return;
+    }
+    let recording = mrmap::slam::replay::read_recording(&log, None, None).unwrap();
+    let poses: Vec<_> = recording.scans.iter().map(|s| s.1).collect();
+    let noise = mrmap::scenario::OdometryNoise {
+        alpha1: 0.0125,
+        alpha2: 0.0025,
+        alpha3: 0.0125,
+        alpha4: 0.0025,
+    };
+    let rec = Recording {
+        layout: recording.layout,
+        scans: recording
+            .scans
+            .iter()
+            .zip(mrmap::slam::replay::perturb(&poses, &noise, 3))
+            .map(|((t, _, ranges), odometry)| (*t, odometry, ranges.clone()))
+            .collect(),
+    };
+    let mut group = c.benchmark_group("slam_seattle_log");
+    group.sample_size(10);
+    let closing = SlamOptions::for_logs();
+    let open = SlamOptions {
+        loop_closure: None,
+        ..closing
+    };
+    for (name, options) in [("front_end_alone", open), ("loop_closure", closing)] {
+        let id = format!("{name}_{}scans", rec.scans.len());
+        group.bench_function(BenchmarkId::from_parameter(id), |b| {
+            b.iter(|| {
+                let mut slam = replay(&rec, options);
+                slam.finish();
+                black_box(slam)
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, per_scan, whole_log);
 criterion_main!(benches);

@@ -82,6 +82,10 @@ pub enum Command {
         /// Readings at or beyond this range are no return (m); default from the log.
         #[arg(long)]
         max_range: Option<f64>,
+        /// The front end alone: no pose graph, no loop closures, matching against the whole map
+        /// (the SLAM before it closed loops, for comparison).
+        #[arg(long)]
+        no_loop_closure: bool,
     },
     /// Score a map (map_server YAML) against a ground truth.
     Score {

@@ -96,6 +96,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             resolution,
             robot,
             max_range,
+            no_loop_closure,
         }) => {
             if !(resolution.is_finite() && resolution >= 0.001) {
                 return Err(mrmap::Error::bad_input(
@@ -120,6 +121,11 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 seed,
                 slam: SlamOptions {
                     resolution,
+                    loop_closure: if no_loop_closure {
+                        None
+                    } else {
+                        SlamOptions::for_logs().loop_closure
+                    },
                     ..SlamOptions::for_logs()
                 },
                 max_range,
@@ -615,6 +621,18 @@ fn print_slam(r: &ReplayReport, out: &Path) {
     println!("against the log's own poses:");
     line("slam", &r.ate, &r.rpe_1m);
     line("odometry", &r.odometry_ate, &r.odometry_rpe_1m);
+    if let Some(lc) = &r.loop_closure {
+        println!(
+            "loop closure: {} submaps, {} closures found, {} kept, {} rejected; {} optimisations in {:.3} s, search {:.3} s",
+            lc.submaps,
+            lc.closures_found,
+            lc.closures_accepted,
+            lc.closures_rejected,
+            lc.optimizations,
+            lc.optimizer_seconds,
+            lc.search_seconds
+        );
+    }
     println!(
         "results in {}/ (map.yaml, map.pgm, trajectory.csv, slam.json)",
         out.display()

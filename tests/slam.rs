@@ -97,6 +97,63 @@ fn intel_log_with_perturbed_odometry_beats_gmappings_relative_error() {
 }
 
 #[test]
+fn loop_closure_bounds_the_drift_on_intel_where_the_front_end_alone_breaks() {
+    let Some(log) = intel() else {
+        eprintln!("shared data missing: skipped");
+        return;
+    };
+    let env = TestEnv::new();
+    // A quarter of the default odometry noise, on seeds where the front end alone loses itself
+    // in a long corridor (ATE 12.8 and 20 m) and mapping drifts by metres.
+    let noise = OdometryNoise {
+        alpha1: 0.0125,
+        alpha2: 0.0025,
+        alpha3: 0.0125,
+        alpha4: 0.0025,
+    };
+    let mut figures = Vec::new();
+    for seed in [3, 5] {
+        let run = |slam: SlamOptions, name: &str| {
+            let opts = ReplayOptions {
+                out: env.path().join(format!("{name}-{seed}")),
+                robot: None,
+                odom_noise: Some(noise),
+                seed,
+                slam,
+                max_range: None,
+            };
+            replay(&log, &opts).unwrap()
+        };
+        let closing = run(SlamOptions::for_logs(), "closing");
+        let open = run(
+            SlamOptions {
+                loop_closure: None,
+                ..SlamOptions::for_logs()
+            },
+            "open",
+        );
+        let (with, without) = (closing.ate.unwrap().rmse_m, open.ate.unwrap().rmse_m);
+        let stats = closing.loop_closure.unwrap();
+        assert!(
+            with <= 0.25,
+            "seed {seed}: ATE {with:.3} m with loop closure ({stats:?})"
+        );
+        assert!(stats.closures_accepted >= 50 && closing.closures.len() == stats.closures_accepted);
+        assert!(open.loop_closure.is_none() && open.closures.is_empty());
+        figures.push((with, without));
+    }
+    let mean =
+        |f: fn(&(f64, f64)) -> f64| figures.iter().map(f).sum::<f64>() / figures.len() as f64;
+    let (with, without) = (mean(|p| p.0), mean(|p| p.1));
+    assert!(
+        with < without / 3.0,
+        "mean ATE {with:.3} m with, {without:.3} m without"
+    );
+    let picture = image::open(env.path().join("closing-3/slam.png")).unwrap();
+    assert!(picture.width() > 300 && picture.height() > 300);
+}
+
+#[test]
 fn slam_replays_the_scan_log_that_run_wrote() {
     let env = TestEnv::new();
     let r = env.run(&[

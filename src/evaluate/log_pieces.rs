@@ -180,6 +180,10 @@ pub fn pieces_of(
             let mut slam = GridSlam::new(
                 SlamOptions {
                     resolution,
+                    // The pieces are mapped as the benchmark's figures and tests were measured:
+                    // by the front end alone. With loop closure (seed 5) 18 of 86 cases merged
+                    // and 9 were broken, against 20 and 7; worth more seeds before switching.
+                    loop_closure: None,
                     ..SlamOptions::for_logs()
                 },
                 recording.layout,

@@ -13,6 +13,7 @@ use crate::io::atomic::write_file_atomically;
 use crate::pose::{Pose2, xy_theta};
 use font::{draw_text, text_height, text_width};
 use image::{Rgb, RgbImage};
+use nalgebra::Point2;
 use std::path::Path;
 
 /// Colours of robots, in order (robot_0 red, robot_1 blue, robot_2 green, as in the seed's figures).
@@ -173,6 +174,26 @@ impl Picture {
                 );
             }
             self.line((x, y), (x + r * th.cos(), y - r * th.sin()), colour, 2);
+        }
+        self.legend.push((colour, label.to_string()));
+        self
+    }
+
+    /// Draws straight segments between points of this picture's frame (a SLAM's loop closures:
+    /// closing pose to the matched submap's first pose), labelled once.
+    pub fn segments(
+        &mut self,
+        segments: &[(Point2<f64>, Point2<f64>)],
+        colour: [u8; 3],
+        label: &str,
+    ) -> &mut Self {
+        let (geometry, zoom) = (self.geometry, self.zoom as f64);
+        let to_px = move |p: &Point2<f64>| -> (f64, f64) {
+            let (u, v) = geometry.to_cell_coords(p);
+            (u * zoom, (geometry.height() as f64 - v) * zoom)
+        };
+        for (a, b) in segments {
+            self.line(to_px(a), to_px(b), colour, 1);
         }
         self.legend.push((colour, label.to_string()));
         self

@@ -140,6 +140,10 @@ pub struct SlamSpec {
     /// Width of the scan matcher's likelihood kernel (cells). Default 1: simulated walls are exact
     /// lines (real logs want 1.5, the default of `mrmap slam`).
     pub field_sigma_cells: f64,
+    /// Close loops (a pose graph over the scans, closures against submaps, the published map
+    /// rebuilt from the optimised poses). Default false (experimental, as `mrmap slam
+    /// --loop-closure`).
+    pub loop_closure: bool,
 }
 
 impl Default for SlamSpec {
@@ -151,6 +155,7 @@ impl Default for SlamSpec {
             search_window_deg: 15.0,
             no_return_clear_range: 4.0,
             field_sigma_cells: 1.0,
+            loop_closure: false,
         }
     }
 }

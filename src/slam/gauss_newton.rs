@@ -5,7 +5,7 @@
 
 use super::field::LikelihoodField;
 use crate::pose::{Pose2, pose, xy_theta};
-use nalgebra::{Matrix3, Point2, Vector3};
+use nalgebra::{Matrix2, Matrix3, Point2, Vector3};
 
 /// Iteration limits.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -98,6 +98,35 @@ impl GaussNewtonRefiner {
             *start
         }
     }
+}
+
+/// The information of a scan match: the curvature of Σ (1 − F(T·p))² at `at` (field gradients
+/// through the pose's Jacobian), scaled so that the best-determined translation has σ = `sigma_m`.
+/// Along a corridor, where the scan cannot say where it is, it says little. `None` when the match
+/// determines no direction (an empty or featureless view).
+pub fn match_information(
+    field: &LikelihoodField,
+    points: &[Point2<f64>],
+    at: &Pose2,
+    sigma_m: f64,
+) -> Option<Matrix3<f64>> {
+    let geo = field.geometry();
+    let inv_res = 1.0 / geo.resolution();
+    let (s, c) = at.rotation.angle().sin_cos();
+    let mut h = Matrix3::zeros();
+    for p in points {
+        let (u, v) = geo.to_cell_coords(&(at * p));
+        let (_, du, dv) = field.interpolate(u, v);
+        let (gx, gy) = (du * inv_res, dv * inv_res);
+        let j = Vector3::new(gx, gy, gx * (-s * p.x - c * p.y) + gy * (c * p.x - s * p.y));
+        h += j * j.transpose();
+    }
+    let translation = Matrix2::new(h[(0, 0)], h[(0, 1)], h[(1, 0)], h[(1, 1)]);
+    let strongest = translation.symmetric_eigenvalues().max();
+    if !(strongest.is_finite() && strongest > 1e-9) {
+        return None;
+    }
+    Some(h / (strongest * sigma_m * sigma_m))
 }
 
 #[cfg(test)]

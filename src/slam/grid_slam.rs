@@ -7,6 +7,7 @@ use super::correlative::{CorrelativeMatcher, CorrelativeOptions, MotionPrior};
 use super::field::LikelihoodField;
 use super::gauss_newton::{GaussNewtonOptions, GaussNewtonRefiner};
 use super::insert::{Beam, InsertOptions, ScanInserter};
+use super::loop_closure::{BackEnd, BackEndStats, Closure, LoopClosureOptions};
 use crate::grid::{GridGeometry, OccupancyGrid};
 use crate::pose::{Pose2, pose, position, xy_theta};
 use nalgebra::Point2;
@@ -116,6 +117,13 @@ pub struct SlamOptions {
     /// Returns farther than this are used only to clear space (m; far returns are sparse and
     /// angularly imprecise). Default 30 m.
     pub max_usable_range: f64,
+    /// The back end that closes loops (a pose graph over the scans, closures against submaps,
+    /// the front end matching against recent scans only); `None` is the front end alone, matching
+    /// against the whole map. Default off; on for recorded logs ([`SlamOptions::for_logs`]),
+    /// where it bounds the drift. In the simulator it is a scenario's choice (`loop_closure`):
+    /// on the classroom it is worse than the front end alone, whose whole-map matching keeps a
+    /// small room consistent by itself.
+    pub loop_closure: Option<LoopClosureOptions>,
 }
 
 impl Default for SlamOptions {
@@ -132,6 +140,7 @@ impl Default for SlamOptions {
             local_accept_score: 0.7,
             min_range: 0.1,
             max_usable_range: 30.0,
+            loop_closure: None,
         }
     }
 }
@@ -174,9 +183,32 @@ pub struct GridSlam {
     since_rebuild: usize,
     points: Vec<Point2<f64>>,
     search_points: Vec<Point2<f64>>,
+    /// The scan's beams in its own frame, then in the map frame.
+    local_beams: Vec<Beam>,
     beams: Vec<Beam>,
     hits: Vec<usize>,
+    back_end: Option<BackEnd>,
+    /// With a back end: the maps of the most recent scans, oldest (fullest) first.
+    local_maps: Vec<LocalMap>,
+    /// Odometry travel so far (m, a radian counting `LOCAL_TURN_WEIGHT_M`).
+    travel: f64,
 }
+
+/// A map of recent scans only, which the front end matches against when a back end closes loops
+/// (Cartographer's two active submaps: a new one starts when the newest holds enough travel, and
+/// the front end matches against the older, fuller one).
+#[derive(Debug, Clone)]
+struct LocalMap {
+    map: OccupancyGrid,
+    field: LikelihoodField,
+    inserter: ScanInserter,
+    first_scan: usize,
+    start_travel: f64,
+    since_rebuild: usize,
+}
+
+/// Metres one radian of turning counts for in a local map's travel.
+const LOCAL_TURN_WEIGHT_M: f64 = 0.5;
 
 impl GridSlam {
     /// A SLAM front end for a laser with `layout`.
@@ -196,8 +228,40 @@ impl GridSlam {
             since_rebuild: 0,
             points: Vec::new(),
             search_points: Vec::new(),
+            local_beams: Vec::new(),
             beams: Vec::new(),
             hits: Vec::new(),
+            local_maps: Vec::new(),
+            travel: 0.0,
+            back_end: options.loop_closure.map(|lc| {
+                BackEnd::new(
+                    lc,
+                    options.resolution,
+                    options.field_sigma_cells,
+                    options.insert,
+                )
+            }),
+        }
+    }
+
+    /// What the back end did (`None` without loop closure).
+    pub fn back_end_stats(&self) -> Option<BackEndStats> {
+        self.back_end.as_ref().map(BackEnd::stats)
+    }
+
+    /// The loop closures in the graph: (closing scan, first scan of the submap it matched).
+    pub fn closures(&self) -> &[Closure] {
+        self.back_end.as_ref().map_or(&[], |b| b.closures())
+    }
+
+    /// Applies what closures still wait for: optimises the graph and rebuilds the map from the
+    /// optimised poses (the end of a log; a robot's map before it is saved).
+    pub fn finish(&mut self) {
+        if let Some(back_end) = &mut self.back_end
+            && back_end.has_pending()
+        {
+            back_end.optimize();
+            self.apply_optimised_poses();
         }
     }
 
@@ -249,7 +313,13 @@ impl GridSlam {
         // has not moved, and matching could only add jitter (a teammate driving past, say).
         let still =
             delta.translation.vector.norm() < STILL_M && delta.rotation.angle().abs() < STILL_RAD;
-        if let Some(field) = &self.field
+        // With a back end, the front end matches against its recent scans only: places seen long
+        // ago come back through loop closures, not by snapping onto walls drawn before the drift.
+        let field = match self.local_maps.first() {
+            Some(local) => Some(&local.field),
+            None => self.field.as_ref(),
+        };
+        if let Some(field) = field
             && self.points.len() >= 10
             && !still
         {
@@ -285,7 +355,139 @@ impl GridSlam {
             score,
         });
         self.insert(ranges, ignore);
-        estimate
+        if self.back_end.is_some() {
+            self.travel += delta.translation.vector.norm()
+                + LOCAL_TURN_WEIGHT_M * delta.rotation.angle().abs();
+            self.insert_local();
+        }
+        if let Some(back_end) = &mut self.back_end
+            && back_end.add_scan(&estimate, self.local_beams.clone(), &self.points)
+        {
+            self.apply_optimised_poses();
+        }
+        self.pose
+    }
+
+    /// Takes the graph's poses into the trajectory and, when they moved by more than half a cell
+    /// somewhere, rebuilds the map from every scan at its optimised pose.
+    fn apply_optimised_poses(&mut self) {
+        let Some(back_end) = &self.back_end else {
+            return;
+        };
+        // A heading error moves a wall at 5 m by 5 m per radian.
+        const LEVER_M: f64 = 5.0;
+        let mut moved = 0.0f64;
+        for (i, point) in self.trajectory.iter_mut().enumerate() {
+            let optimised = back_end.pose(i);
+            let delta = point.pose.inverse() * optimised;
+            moved =
+                moved.max(delta.translation.vector.norm() + LEVER_M * delta.rotation.angle().abs());
+            point.pose = optimised;
+        }
+        if let Some(last) = self.trajectory.last() {
+            self.pose = last.pose;
+        }
+        if moved > 0.5 * self.options.resolution {
+            self.rebuild_map();
+            self.rebuild_local_maps();
+        }
+    }
+
+    /// Inserts the scan (its map-frame beams at the current pose) into the local maps, starting a
+    /// new one when the newest holds enough travel and dropping the oldest of three.
+    fn insert_local(&mut self) {
+        let Some(back_end) = &self.back_end else {
+            return;
+        };
+        let length = back_end.options().local_map_travel_m;
+        let scan = self.trajectory.len() - 1;
+        if self
+            .local_maps
+            .last()
+            .is_none_or(|newest| self.travel - newest.start_travel >= length)
+        {
+            let map = seed_grid(self.options.resolution, &self.pose);
+            self.local_maps.push(LocalMap {
+                field: LikelihoodField::new(
+                    *map.geometry(),
+                    self.options.field_sigma_cells,
+                    FIELD_DEPTH,
+                ),
+                map,
+                inserter: ScanInserter::new(self.options.insert),
+                first_scan: scan,
+                start_travel: self.travel,
+                since_rebuild: 0,
+            });
+            if self.local_maps.len() > 2 {
+                self.local_maps.remove(0);
+            }
+        }
+        let robot = position(&self.pose);
+        for local in &mut self.local_maps {
+            local.add(&self.beams, robot, &self.options, &mut self.hits);
+        }
+    }
+
+    /// The local maps again from their scans at the trajectory's (optimised) poses.
+    fn rebuild_local_maps(&mut self) {
+        let Some(back_end) = &self.back_end else {
+            return;
+        };
+        let mut beams = Vec::new();
+        for local in &mut self.local_maps {
+            local.map = seed_grid(
+                self.options.resolution,
+                &self.trajectory[local.first_scan].pose,
+            );
+            local.field = LikelihoodField::new(
+                *local.map.geometry(),
+                self.options.field_sigma_cells,
+                FIELD_DEPTH,
+            );
+            for i in local.first_scan..back_end.len() {
+                let at = self.trajectory[i].pose;
+                beams.clear();
+                beams.extend(back_end.beams(i).iter().map(|b| Beam {
+                    end: at * b.end,
+                    hit: b.hit,
+                }));
+                local.add(&beams, position(&at), &self.options, &mut self.hits);
+            }
+        }
+    }
+
+    /// The map again from nothing, every scan at its trajectory pose.
+    fn rebuild_map(&mut self) {
+        let Some(old) = &self.map else {
+            return;
+        };
+        let Some(back_end) = self.back_end.take() else {
+            return;
+        };
+        let mut fresh = OccupancyGrid::new(*old.geometry());
+        fresh.set_thresholds(old.thresholds());
+        self.map = Some(fresh);
+        for i in 0..back_end.len() {
+            let at = self.trajectory[i].pose;
+            self.beams.clear();
+            self.beams.extend(back_end.beams(i).iter().map(|b| Beam {
+                end: at * b.end,
+                hit: b.hit,
+            }));
+            self.grow_to_fit(&at);
+            let map = self.map.as_mut().expect("the map was just made");
+            self.inserter
+                .insert(map, position(&at), &self.beams, &mut self.hits);
+        }
+        self.back_end = Some(back_end);
+        let map = self.map.as_ref().expect("the map was just made");
+        self.field = Some(LikelihoodField::of_map(
+            map,
+            self.options.field_sigma_cells,
+            FIELD_DEPTH,
+        ));
+        self.since_rebuild = 0;
     }
 
     fn beam_direction(&mut self, i: usize) -> (f64, f64) {
@@ -319,7 +521,7 @@ impl GridSlam {
 
     fn insert(&mut self, ranges: &[f32], ignore: Option<&[bool]>) {
         let clear = self.options.insert.no_return_clear_range;
-        self.beams.clear();
+        self.local_beams.clear();
         for (i, &r) in ranges.iter().enumerate() {
             if ignore.is_some_and(|m| m.get(i).copied().unwrap_or(false)) {
                 continue;
@@ -337,10 +539,18 @@ impl GridSlam {
                 (false, length)
             };
             let (c, s) = self.beam_direction(i);
-            let end = self.pose * Point2::new(c * length, s * length);
-            self.beams.push(Beam { end, hit });
+            self.local_beams.push(Beam {
+                end: Point2::new(c * length, s * length),
+                hit,
+            });
         }
-        self.grow_to_fit();
+        let at = self.pose;
+        self.beams.clear();
+        self.beams.extend(self.local_beams.iter().map(|b| Beam {
+            end: at * b.end,
+            hit: b.hit,
+        }));
+        self.grow_to_fit(&at);
         let map = self
             .map
             .as_mut()
@@ -376,91 +586,122 @@ impl GridSlam {
                 width,
                 height,
             ),
-            MapSize::Growing => {
-                let (x, y, _) = xy_theta(at);
-                let side = (2.0 * GROW_MARGIN_M / res).ceil() as usize;
-                let cx = ((x - GROW_MARGIN_M) / res).floor() * res;
-                let cy = ((y - GROW_MARGIN_M) / res).floor() * res;
-                GridGeometry::new(res, pose(cx, cy, 0.0), side, side)
-            }
+            MapSize::Growing => return seed_grid(res, at),
         }
         .expect("positive resolution and size are checked with the options");
         OccupancyGrid::new(geometry)
     }
 
-    /// Grows a growing map so that the robot and every beam end lie inside it. Old cells keep their
-    /// world position (the origin moves by whole cells).
-    fn grow_to_fit(&mut self) {
+    /// Grows a growing map so that the robot (at `at`) and every beam end lie inside it.
+    fn grow_to_fit(&mut self, at: &Pose2) {
         if self.options.size != MapSize::Growing {
             return;
         }
         let map = self.map.as_ref().expect("a map exists");
-        let geo = *map.geometry();
-        let res = geo.resolution();
-        let (ox, oy, _) = xy_theta(geo.origin());
-        let (mut min_c, mut min_r) = (0i64, 0i64);
-        let (mut max_c, mut max_r) = (geo.width() as i64 - 1, geo.height() as i64 - 1);
-        let mut outside = false;
-        let robot = position(&self.pose);
-        for p in self
-            .beams
-            .iter()
-            .map(|b| b.end)
-            .chain(std::iter::once(robot))
-        {
-            let (u, v) = geo.to_cell_coords(&p);
-            let (c, r) = (u.floor() as i64, v.floor() as i64);
-            if c < min_c || r < min_r || c > max_c || r > max_r {
-                outside = true;
-            }
-            min_c = min_c.min(c);
-            min_r = min_r.min(r);
-            max_c = max_c.max(c);
-            max_r = max_r.max(r);
+        if let Some(grown) = grown_to_fit(map, &self.beams, position(at)) {
+            self.map = Some(grown);
+            // The field is rebuilt on the new geometry right after this insertion.
+            self.field = None;
         }
-        if !outside {
-            return;
-        }
-        let margin = (GROW_MARGIN_M / res).ceil() as i64;
-        let grow = |lo: i64, hi: i64, size: i64| {
-            let lo = if lo < 0 { lo - margin } else { 0 };
-            let hi = if hi >= size { hi + margin } else { size - 1 };
-            (lo, hi)
-        };
-        let (c0, c1) = grow(min_c, max_c, geo.width() as i64);
-        let (r0, r1) = grow(min_r, max_r, geo.height() as i64);
-        let (w, h) = ((c1 - c0 + 1) as usize, (r1 - r0 + 1) as usize);
-        let new_geo = GridGeometry::new(
-            res,
-            pose(ox + c0 as f64 * res, oy + r0 as f64 * res, 0.0),
-            w,
-            h,
-        )
-        .expect("a larger grid of the same resolution");
-        let mut grown = OccupancyGrid::new(new_geo);
-        grown.set_thresholds(map.thresholds());
-        {
-            let src = map.log_odds();
-            let dst = grown.log_odds_mut();
-            for r in 0..geo.height() {
-                let from = r * geo.width();
-                let to = (r as i64 - r0) as usize * w + (-c0) as usize;
-                dst[to..to + geo.width()].copy_from_slice(&src[from..from + geo.width()]);
-            }
-        }
-        self.map = Some(grown);
-        // The field is rebuilt on the new geometry right after this insertion.
-        self.field = None;
     }
+}
+
+impl LocalMap {
+    /// Inserts beams (map frame) cast from `robot`, growing the map and keeping the field current.
+    fn add(
+        &mut self,
+        beams: &[Beam],
+        robot: Point2<f64>,
+        options: &SlamOptions,
+        hits: &mut Vec<usize>,
+    ) {
+        let grown = grown_to_fit(&self.map, beams, robot);
+        let regrown = grown.is_some();
+        if let Some(grown) = grown {
+            self.map = grown;
+        }
+        self.inserter.insert(&mut self.map, robot, beams, hits);
+        self.since_rebuild += 1;
+        if regrown || self.since_rebuild >= options.field_rebuild_every {
+            self.field = LikelihoodField::of_map(&self.map, options.field_sigma_cells, FIELD_DEPTH);
+            self.since_rebuild = 0;
+        } else {
+            self.field.update(&self.map, hits);
+        }
+    }
+}
+
+/// A small growing grid around `at`.
+fn seed_grid(resolution: f64, at: &Pose2) -> OccupancyGrid {
+    let (x, y, _) = xy_theta(at);
+    let side = (2.0 * GROW_MARGIN_M / resolution).ceil() as usize;
+    let cx = ((x - GROW_MARGIN_M) / resolution).floor() * resolution;
+    let cy = ((y - GROW_MARGIN_M) / resolution).floor() * resolution;
+    OccupancyGrid::new(
+        GridGeometry::new(resolution, pose(cx, cy, 0.0), side, side)
+            .expect("a positive resolution is checked with the options"),
+    )
+}
+
+/// `map` grown so that `robot` and every beam end lie inside it, or `None` when they already do.
+/// Old cells keep their world position (the origin moves by whole cells).
+fn grown_to_fit(map: &OccupancyGrid, beams: &[Beam], robot: Point2<f64>) -> Option<OccupancyGrid> {
+    let geo = *map.geometry();
+    let res = geo.resolution();
+    let (ox, oy, _) = xy_theta(geo.origin());
+    let (mut min_c, mut min_r) = (0i64, 0i64);
+    let (mut max_c, mut max_r) = (geo.width() as i64 - 1, geo.height() as i64 - 1);
+    let mut outside = false;
+    for p in beams.iter().map(|b| b.end).chain(std::iter::once(robot)) {
+        let (u, v) = geo.to_cell_coords(&p);
+        let (c, r) = (u.floor() as i64, v.floor() as i64);
+        if c < min_c || r < min_r || c > max_c || r > max_r {
+            outside = true;
+        }
+        min_c = min_c.min(c);
+        min_r = min_r.min(r);
+        max_c = max_c.max(c);
+        max_r = max_r.max(r);
+    }
+    if !outside {
+        return None;
+    }
+    let margin = (GROW_MARGIN_M / res).ceil() as i64;
+    let grow = |lo: i64, hi: i64, size: i64| {
+        let lo = if lo < 0 { lo - margin } else { 0 };
+        let hi = if hi >= size { hi + margin } else { size - 1 };
+        (lo, hi)
+    };
+    let (c0, c1) = grow(min_c, max_c, geo.width() as i64);
+    let (r0, r1) = grow(min_r, max_r, geo.height() as i64);
+    let (w, h) = ((c1 - c0 + 1) as usize, (r1 - r0 + 1) as usize);
+    let new_geo = GridGeometry::new(
+        res,
+        pose(ox + c0 as f64 * res, oy + r0 as f64 * res, 0.0),
+        w,
+        h,
+    )
+    .expect("a larger grid of the same resolution");
+    let mut grown = OccupancyGrid::new(new_geo);
+    grown.set_thresholds(map.thresholds());
+    let src = map.log_odds();
+    let dst = grown.log_odds_mut();
+    for r in 0..geo.height() {
+        let from = r * geo.width();
+        let to = (r as i64 - r0) as usize * w + (-c0) as usize;
+        dst[to..to + geo.width()].copy_from_slice(&src[from..from + geo.width()]);
+    }
+    Some(grown)
 }
 
 impl SlamOptions {
     /// The defaults for recorded logs, whose scans are sparse (the public CARMEN logs keep one every
-    /// half metre or so): every scan is searched, over ±0.5 m and ±30°.
+    /// half metre or so): every scan is searched, over ±0.5 m and ±30°, and loops are closed.
     pub fn for_logs() -> Self {
         let defaults = Self::default();
         Self {
             resolution: 0.05,
+            loop_closure: Some(LoopClosureOptions::default()),
             local_accept_score: f64::INFINITY,
             correlative: CorrelativeOptions {
                 linear_window: 0.5,
@@ -490,6 +731,7 @@ impl SlamOptions {
                 ..defaults.correlative
             },
             field_sigma_cells: spec.field_sigma_cells,
+            loop_closure: spec.loop_closure.then(LoopClosureOptions::default),
             ..defaults
         }
     }
@@ -567,6 +809,44 @@ mod tests {
         for (p, t) in slam.trajectory().iter().zip(&truths) {
             assert!((p.pose.translation.vector - t.translation.vector).norm() < 0.03);
         }
+    }
+
+    #[test]
+    fn with_a_back_end_the_drive_still_tracks_and_the_map_is_rebuilt_consistently() {
+        let options = SlamOptions {
+            loop_closure: Some(LoopClosureOptions::default()),
+            ..SlamOptions::default()
+        };
+        let mut slam = GridSlam::new(options, layout());
+        let (truths, _) = drive(&mut slam, None);
+        slam.finish();
+        for (p, t) in slam.trajectory().iter().zip(&truths) {
+            assert!((p.pose.translation.vector - t.translation.vector).norm() < 0.03);
+        }
+        // The same drive without the back end maps the same hall: the two maps agree on walls.
+        let mut plain = GridSlam::new(SlamOptions::default(), layout());
+        drive(&mut plain, None);
+        let walls = |s: &GridSlam| {
+            let m = s.map().unwrap();
+            let g = m.geometry();
+            (0..g.len())
+                .filter(|&i| m.state(i) == CellState::Occupied)
+                .map(|i| {
+                    let (c, r) = g.col_row(i);
+                    let p = g.cell_center(c, r);
+                    ((p.x / 0.04).round() as i64, (p.y / 0.04).round() as i64)
+                })
+                .collect::<std::collections::BTreeSet<_>>()
+        };
+        let (a, b) = (walls(&slam), walls(&plain));
+        let shared = a.intersection(&b).count() as f64;
+        assert!(
+            shared / a.len().max(b.len()) as f64 > 0.9,
+            "{} vs {} walls, {shared} shared",
+            a.len(),
+            b.len()
+        );
+        assert!(slam.back_end_stats().is_some_and(|s| s.submaps >= 1));
     }
 
     #[test]

@@ -7,6 +7,8 @@ pub mod field;
 pub mod gauss_newton;
 pub mod grid_slam;
 pub mod insert;
+pub mod loop_closure;
+pub mod pose_graph;
 
 pub use grid_slam::{
     BeamLayout, GridSlam, MapSize, OdometryUncertainty, SlamOptions, TrajectoryPoint,

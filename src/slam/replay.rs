@@ -6,12 +6,15 @@
 //! The map frame is the frame of the log's poses (its first pose is the first SLAM pose), so the
 //! SLAM trajectory and the log's poses compare directly.
 
+use super::loop_closure::{BackEndStats, Closure};
 use super::{BeamLayout, GridSlam, SlamOptions};
 use crate::error::{Error, Result};
-use crate::grid::MapServerMap;
+use crate::grid::{MapServerMap, OccupancyGrid};
 use crate::io::atomic::{StagedDir, write_json};
 use crate::io::{carmen, scan_log, trajectory_csv};
+use crate::pictures::{Picture, ROBOT_COLOURS, known_part, save_png};
 use crate::pose::Pose2;
+use crate::pose::position;
 use crate::scenario::OdometryNoise;
 use crate::score::{AbsoluteError, RelativeError, absolute_error, relative_error};
 use crate::sim::odometry::{decompose_motion, sample_motion};
@@ -85,6 +88,11 @@ pub struct ReplayReport {
     pub odometry_ate: Option<AbsoluteError>,
     /// Its RPE over 1 m.
     pub odometry_rpe_1m: Option<RelativeError>,
+    /// What the back end did (absent with `--no-loop-closure`).
+    pub loop_closure: Option<BackEndStats>,
+    /// The loop closures kept: the closing scan and the first scan of the submap it matched
+    /// (indices into `trajectory.csv`).
+    pub closures: Vec<Closure>,
 }
 
 /// Reads a log of either format.
@@ -214,8 +222,30 @@ pub fn perturb(poses: &[Pose2], noise: &OdometryNoise, seed: u64) -> Vec<Pose2> 
     out
 }
 
-/// Runs SLAM over `log` and writes `map.yaml` + image, `trajectory.csv` and `slam.json` into
-/// `opts.out`.
+/// The map with the log's poses (grey), the SLAM trajectory (blue) and the loop closures kept
+/// (green: closing scan to the first scan of the submap it matched).
+fn slam_picture(
+    map: &OccupancyGrid,
+    estimate: &[Pose2],
+    reference: &[Pose2],
+    closures: &[Closure],
+) -> image::RgbImage {
+    let mut picture = Picture::new(known_part(map, 10));
+    picture.map(map, &Pose2::identity());
+    picture.trajectory(reference, [150, 150, 150], "log poses");
+    picture.trajectory(estimate, ROBOT_COLOURS[1], "slam");
+    let segments: Vec<_> = closures
+        .iter()
+        .map(|c| (position(&estimate[c.scan]), position(&estimate[c.anchor])))
+        .collect();
+    if !segments.is_empty() {
+        picture.segments(&segments, ROBOT_COLOURS[2], "closures");
+    }
+    picture.finish("mrmap slam: map, trajectory, loop closures")
+}
+
+/// Runs SLAM over `log` and writes `map.yaml` + image, `trajectory.csv` and `slam.json` and
+/// `slam.png` into `opts.out`.
 pub fn replay(log: &Path, opts: &ReplayOptions) -> Result<ReplayReport> {
     let rec = read_recording(log, opts.robot.as_deref(), opts.max_range)?;
     let reference: Vec<Pose2> = rec.scans.iter().map(|s| s.1).collect();
@@ -229,6 +259,7 @@ pub fn replay(log: &Path, opts: &ReplayOptions) -> Result<ReplayReport> {
     for ((time, _, ranges), odo) in rec.scans.iter().zip(&odometry) {
         slam.process(*time, odo, ranges, None);
     }
+    slam.finish();
     let wall_seconds = started.elapsed().as_secs_f64();
     let map = slam.map().expect("at least one scan was processed");
     MapServerMap::from_occupancy(map).save(&staged.path("map.yaml")?, None)?;
@@ -252,7 +283,13 @@ pub fn replay(log: &Path, opts: &ReplayOptions) -> Result<ReplayReport> {
         rpe_1m: relative_error(&estimate, &reference, 1.0),
         odometry_ate: absolute_error(&odometry, &reference),
         odometry_rpe_1m: relative_error(&odometry, &reference, 1.0),
+        loop_closure: slam.back_end_stats(),
+        closures: slam.closures().to_vec(),
     };
+    save_png(
+        &slam_picture(map, &estimate, &reference, slam.closures()),
+        &staged.path("slam.png")?,
+    )?;
     write_json(&staged.path("slam.json")?, &report)?;
     staged.commit()?;
     Ok(report)
