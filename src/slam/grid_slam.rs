@@ -448,10 +448,7 @@ impl GridSlam {
             for i in local.first_scan..back_end.len() {
                 let at = self.trajectory[i].pose;
                 beams.clear();
-                beams.extend(back_end.beams(i).iter().map(|b| Beam {
-                    end: at * b.end,
-                    hit: b.hit,
-                }));
+                beams.extend(back_end.beams(i).iter().map(|b| b.placed(&at)));
                 local.add(&beams, position(&at), &self.options, &mut self.hits);
             }
         }
@@ -471,10 +468,8 @@ impl GridSlam {
         for i in 0..back_end.len() {
             let at = self.trajectory[i].pose;
             self.beams.clear();
-            self.beams.extend(back_end.beams(i).iter().map(|b| Beam {
-                end: at * b.end,
-                hit: b.hit,
-            }));
+            self.beams
+                .extend(back_end.beams(i).iter().map(|b| b.placed(&at)));
             self.grow_to_fit(&at);
             let map = self.map.as_mut().expect("the map was just made");
             self.inserter
@@ -546,10 +541,8 @@ impl GridSlam {
         }
         let at = self.pose;
         self.beams.clear();
-        self.beams.extend(self.local_beams.iter().map(|b| Beam {
-            end: at * b.end,
-            hit: b.hit,
-        }));
+        self.beams
+            .extend(self.local_beams.iter().map(|b| b.placed(&at)));
         self.grow_to_fit(&at);
         let map = self
             .map

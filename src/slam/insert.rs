@@ -6,6 +6,7 @@
 
 use crate::grid::OccupancyGrid;
 use crate::grid::occupancy::log_odds;
+use crate::pose::Pose2;
 use nalgebra::Point2;
 
 /// How beams change the map.
@@ -39,6 +40,16 @@ pub struct Beam {
     pub end: Point2<f64>,
     /// Whether the end is a return (a hit) or only the end of the cleared stretch.
     pub hit: bool,
+}
+
+impl Beam {
+    /// The beam of a frame placed at `at` (a scan's own beams, at the scan's pose).
+    pub fn placed(&self, at: &Pose2) -> Beam {
+        Beam {
+            end: at * self.end,
+            hit: self.hit,
+        }
+    }
 }
 
 /// Inserts scans; keeps the per-cell marks that make "once per scan, hit wins" cheap.

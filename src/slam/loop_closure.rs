@@ -336,10 +336,7 @@ impl BackEnd {
         let mut beams = Vec::new();
         for (at, scan) in &placed {
             beams.clear();
-            beams.extend(scan.beams.iter().map(|b| Beam {
-                end: at * b.end,
-                hit: b.hit,
-            }));
+            beams.extend(scan.beams.iter().map(|b| b.placed(at)));
             self.inserter
                 .insert(&mut grid, position(at), &beams, &mut self.hits);
         }
@@ -542,14 +539,7 @@ mod tests {
         let mut inserter = ScanInserter::new(InsertOptions::default());
         let mut hits = Vec::new();
         for (i, at) in poses.iter().enumerate() {
-            let beams: Vec<Beam> = back_end
-                .beams(i)
-                .iter()
-                .map(|b| Beam {
-                    end: at * b.end,
-                    hit: b.hit,
-                })
-                .collect();
+            let beams: Vec<Beam> = back_end.beams(i).iter().map(|b| b.placed(at)).collect();
             inserter.insert(&mut grid, position(at), &beams, &mut hits);
         }
         let (w, h) = (geometry.width() as i64, geometry.height() as i64);
