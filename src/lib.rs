@@ -13,6 +13,7 @@ pub mod io;
 pub mod live;
 pub mod merge;
 pub mod numeric;
+pub mod parallel;
 pub mod pictures;
 pub mod pose;
 pub mod robot;

@@ -138,6 +138,48 @@ fn same_scenario_and_seed_give_byte_identical_outputs() {
     }
 }
 
+/// The robots' SLAM and the exchange's alignments run in parallel; what they make must not
+/// depend on how many threads ran them or which finished first.
+#[test]
+fn outputs_do_not_depend_on_how_many_threads_ran() {
+    let env = TestEnv::new();
+    for (dir, threads) in [("serial", "1"), ("parallel", "4")] {
+        let out = env.run_with(
+            &[
+                "run",
+                "classroom-three",
+                "--out",
+                dir,
+                "--duration",
+                "61",
+                "-q",
+            ],
+            &[("MRMAP_THREADS", threads)],
+        );
+        assert_eq!(out.code, 0, "{}", out.stderr);
+    }
+    let read = |d: &str, f: &str| std::fs::read(env.path().join(d).join(f)).unwrap();
+    let events = String::from_utf8(read("serial", "events.jsonl")).unwrap();
+    assert!(
+        events.contains("\"merge\""),
+        "the run merged nothing: {events}"
+    );
+    for f in [
+        "events.jsonl",
+        "global.pgm",
+        "trajectories.csv",
+        "robots/robot_0/map.pgm",
+        "robots/robot_1/merged.pgm",
+        "robots/robot_2/trajectory.csv",
+    ] {
+        assert_eq!(
+            read("serial", f),
+            read("parallel", f),
+            "{f} differs between 1 and 4 threads"
+        );
+    }
+}
+
 #[test]
 fn built_in_scenario_runs_by_name() {
     let env = TestEnv::new();

@@ -180,18 +180,21 @@ impl Exchange {
         match self.spec.policy {
             ExchangePolicy::None => {}
             ExchangePolicy::Peer { .. } => {
-                for i in 0..robots.len() {
-                    // One merge per round: once the round's last message to it has arrived.
-                    let waiting = self.in_flight.iter().any(|m| m.to == Some(i));
-                    if self.peers[i].dirty && !waiting {
-                        published.extend(self.merge_at(time, MergerId::Robot(i), robots));
-                    }
+                // One merge per round: once the round's last message to it has arrived.
+                let ready: Vec<MergerId> = (0..robots.len())
+                    .filter(|&i| {
+                        self.peers[i].dirty && !self.in_flight.iter().any(|m| m.to == Some(i))
+                    })
+                    .map(MergerId::Robot)
+                    .collect();
+                if !ready.is_empty() {
+                    published.extend(self.merge_at(time, &ready, robots));
                 }
             }
             ExchangePolicy::Centralized { .. } => {
                 let waiting = self.in_flight.iter().any(|m| m.to.is_none());
                 if self.server.dirty && !waiting {
-                    published.extend(self.merge_at(time, MergerId::Server, robots));
+                    published.extend(self.merge_at(time, &[MergerId::Server], robots));
                 }
             }
         }
@@ -390,12 +393,8 @@ impl Exchange {
         let mut sources = Vec::new();
         let inbox = match by {
             MergerId::Robot(i) => {
-                let (version, map) = self.peers[i].own.as_ref()?;
-                sources.push(MapSource {
-                    owner: i,
-                    map,
-                    version: *version,
-                });
+                let (_, map) = self.peers[i].own.as_ref()?;
+                sources.push(MapSource { owner: i, map });
                 &self.peers[i].inbox
             }
             // The global map is in the first robot's frame: nothing before its map came.
@@ -408,7 +407,6 @@ impl Exchange {
         sources.extend(received.iter().map(|r| MapSource {
             owner: r.message.from,
             map: &r.fused,
-            version: r.message.sequence,
         }));
         Some((sources, received))
     }
@@ -471,45 +469,74 @@ impl Exchange {
         self.view_of(MergerId::Server, robots, Some(resolution))
     }
 
-    fn merge_at(&mut self, time: f64, by: MergerId, robots: &[RobotAgent]) -> Option<Published> {
-        match by {
-            MergerId::Robot(i) => self.peers[i].dirty = false,
-            MergerId::Server => self.server.dirty = false,
+    /// The merges of `by` at `time`, their alignments run together in parallel (a tick's
+    /// mergers are independent: each aligns its own copies of the maps).
+    fn merge_at(&mut self, time: f64, by: &[MergerId], robots: &[RobotAgent]) -> Vec<Published> {
+        for &m in by {
+            match m {
+                MergerId::Robot(i) => self.peers[i].dirty = false,
+                MergerId::Server => self.server.dirty = false,
+            }
         }
         let n = self.names.len();
-        let (round, view, copies, merger) = {
-            let (sources, received) = self.sources(by)?;
-            let mut sightings: Vec<&[Sighting]> = vec![&[]; n];
-            let mut trajectories: Vec<Option<&[TrajectoryPoint]>> = vec![None; n];
-            if let MergerId::Robot(i) = by {
-                sightings[i] = robots[i].sightings();
-                trajectories[i] = Some(robots[i].trajectory());
+        let merged: Vec<_> = {
+            let mut ready = Vec::new();
+            for &m in by {
+                let Some((sources, received)) = self.sources(m) else {
+                    continue;
+                };
+                let mut sightings: Vec<&[Sighting]> = vec![&[]; n];
+                let mut trajectories: Vec<Option<&[TrajectoryPoint]>> = vec![None; n];
+                if let MergerId::Robot(i) = m {
+                    sightings[i] = robots[i].sightings();
+                    trajectories[i] = Some(robots[i].trajectory());
+                }
+                for r in &received {
+                    sightings[r.message.from] = &r.message.sightings;
+                    trajectories[r.message.from] = Some(&r.message.trajectory);
+                }
+                let hint = |a: usize, b: usize| -> Option<Pose2> {
+                    hints::rendezvous_hint(a, b, &sightings, &trajectories)
+                };
+                let plan = self.merger(m).plan(&sources, &hint);
+                ready.push((m, sources, received, plan));
             }
-            for r in &received {
-                sightings[r.message.from] = &r.message.sightings;
-                trajectories[r.message.from] = Some(&r.message.trajectory);
+            let jobs: Vec<(usize, usize)> = ready
+                .iter()
+                .enumerate()
+                .flat_map(|(k, (_, _, _, plan))| (0..plan.jobs.len()).map(move |j| (k, j)))
+                .collect();
+            let mut done = crate::parallel::map(&jobs, |&(k, j)| ready[k].3.jobs[j].run());
+            done.reverse();
+            let mut merged = Vec::with_capacity(ready.len());
+            for (m, sources, received, plan) in ready {
+                let mine: Vec<_> = (0..plan.jobs.len()).filter_map(|_| done.pop()).collect();
+                // A copy learns while the sources borrow the inbox; it replaces the original below.
+                let mut merger = self.merger(m).clone();
+                let round = merger.apply(&sources, plan, mine);
+                let resolution = self.resolutions[sources[0].owner];
+                let view = compose(
+                    m,
+                    robots,
+                    &sources,
+                    &received,
+                    round.poses.clone(),
+                    resolution,
+                    self.spec.fusion,
+                );
+                let copies: Vec<OccupancyGrid> = sources.iter().map(|s| s.map.clone()).collect();
+                merged.push((m, round, view, copies, merger));
             }
-            let hint = |a: usize, b: usize| -> Option<Pose2> {
-                hints::rendezvous_hint(a, b, &sightings, &trajectories)
-            };
-            // A copy learns while the sources borrow the inbox; it replaces the original below.
-            let mut merger = self.merger(by).clone();
-            let round = merger.merge(&sources, &hint);
-            let resolution = self.resolutions[sources[0].owner];
-            let view = compose(
-                by,
-                robots,
-                &sources,
-                &received,
-                round.poses.clone(),
-                resolution,
-                self.spec.fusion,
-            );
-            let copies: Vec<OccupancyGrid> = sources.iter().map(|s| s.map.clone()).collect();
-            (round, view, copies, merger)
+            merged
         };
-        *self.merger_mut(by) = merger;
-        Some(self.publish(time, by, copies, view?, round))
+        let mut published = Vec::new();
+        for (m, round, view, copies, merger) in merged {
+            *self.merger_mut(m) = merger;
+            if let Some(view) = view {
+                published.push(self.publish(time, m, copies, view, round));
+            }
+        }
+        published
     }
 
     fn publish(

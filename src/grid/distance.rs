@@ -28,6 +28,39 @@ pub fn squared_distance_transform(width: usize, height: usize, is_feature: &[boo
     d
 }
 
+/// Whether each cell lies within `max_sq` (squared distance in cells between centres) of a cell
+/// for which `is_feature` is true: `squared_distance_transform(..)[i] <= max_sq`, without the
+/// transform. A disc is marked around each feature, which for the radius of a tolerance (a cell
+/// or two) costs a fraction of the two full passes.
+pub fn within_squared_distance(
+    width: usize,
+    height: usize,
+    is_feature: &[bool],
+    max_sq: f32,
+) -> Vec<bool> {
+    assert_eq!(is_feature.len(), width * height);
+    let mut near = vec![false; width * height];
+    if max_sq.is_nan() || max_sq < 0.0 {
+        return near;
+    }
+    let reach = (max_sq.sqrt().floor() as i64).min(width.max(height) as i64);
+    let disc: Vec<(i64, i64)> = (-reach..=reach)
+        .flat_map(|dy| (-reach..=reach).map(move |dx| (dx, dy)))
+        .filter(|&(dx, dy)| ((dx * dx + dy * dy) as f32) <= max_sq)
+        .collect();
+    let (w, h) = (width as i64, height as i64);
+    for (i, _) in is_feature.iter().enumerate().filter(|(_, f)| **f) {
+        let (c, r) = ((i % width) as i64, (i / width) as i64);
+        for &(dx, dy) in &disc {
+            let (x, y) = (c + dx, r + dy);
+            if x >= 0 && y >= 0 && x < w && y < h {
+                near[(y * w + x) as usize] = true;
+            }
+        }
+    }
+    near
+}
+
 struct Scratch {
     v: Vec<usize>,
     z: Vec<f32>,
@@ -105,6 +138,25 @@ mod tests {
                     .fold(f32::INFINITY, f32::min)
             })
             .collect()
+    }
+
+    #[test]
+    fn within_a_distance_is_the_transform_thresholded() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        for case in 0..40 {
+            let (w, h) = (rng.random_range(1..40), rng.random_range(1..40));
+            let density = [0.0, 0.02, 0.1, 0.5][case % 4];
+            let feat: Vec<bool> = (0..w * h).map(|_| rng.random::<f64>() < density).collect();
+            let d = squared_distance_transform(w, h, &feat);
+            for max_sq in [0.0, 1.0, 2.0, 2.5, 4.0, 8.0, 30.0] {
+                let expected: Vec<bool> = d.iter().map(|&x| x <= max_sq).collect();
+                assert_eq!(
+                    within_squared_distance(w, h, &feat, max_sq),
+                    expected,
+                    "case {case}, {max_sq}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -72,14 +72,33 @@ impl<'a> PlacedGrid<'a> {
     }
 
     /// The source's state in every cell of `target` (the same rule as [`Self::look_up`]).
+    pub fn states_on(&self, target: &GridGeometry) -> Vec<CellState> {
+        let source = self.grid.states();
+        let mut out = vec![CellState::Unknown; target.len()];
+        self.for_each_cell(target, |cell, looks| {
+            let mut state = CellState::Unknown;
+            for &i in looks {
+                state = max_rule(state, source[i]);
+                if state == CellState::Occupied {
+                    break;
+                }
+            }
+            out[cell] = state;
+        });
+        out
+    }
+
+    /// Calls `f(target cell index, source indices of its looks)` for every cell of `target` that
+    /// has at least one look inside the source (the looks of [`Self::look_up`]), in row-major
+    /// order.
     ///
     /// The map from target cell coordinates to source cell coordinates is affine, so it is
-    /// evaluated once and then stepped: no per-look pose algebra (scoring a 3329 × 2177 global map
-    /// looks up 29 million points).
-    pub fn states_on(&self, target: &GridGeometry) -> Vec<CellState> {
+    /// evaluated once and then stepped, and only the rows and columns that the source's footprint
+    /// covers are visited: no per-look pose algebra (scoring a 3329 × 2177 global map looks up 29
+    /// million points; a robot's map fills a fraction of the global one).
+    pub fn for_each_cell(&self, target: &GridGeometry, mut f: impl FnMut(usize, &[usize])) {
         let k = self.looks_per_axis(target);
         let g = self.grid.geometry();
-        let source = self.grid.states();
         let to_source = self.pose.inverse();
         let at = |u: f64, v: f64| -> (f64, f64) {
             g.to_cell_coords(&(to_source * target.from_cell_coords(u, v)))
@@ -101,29 +120,53 @@ impl<'a> PlacedGrid<'a> {
                 (u * du.0 + v * dv.0, u * du.1 + v * dv.1)
             })
             .collect();
-        let mut out = Vec::with_capacity(target.len());
-        for row in 0..target.height() {
+        let (cols, rows) = self.footprint(target);
+        let mut looks = Vec::with_capacity(k * k);
+        for row in rows {
             let r = row as f64;
             let (rx, ry) = (origin.0 + r * dv.0, origin.1 + r * dv.1);
-            for col in 0..target.width() {
+            for col in cols.clone() {
                 let c = col as f64;
                 let (x, y) = (rx + c * du.0, ry + c * du.1);
-                let mut state = CellState::Unknown;
+                looks.clear();
                 for &(ox, oy) in &offsets {
                     let (sx, sy) = (x + ox, y + oy);
                     if sx < 0.0 || sy < 0.0 || sx >= w || sy >= h {
                         continue;
                     }
-                    let i = sy as usize * g.width() + sx as usize;
-                    state = max_rule(state, source[i]);
-                    if state == CellState::Occupied {
-                        break;
-                    }
+                    looks.push(sy as usize * g.width() + sx as usize);
                 }
-                out.push(state);
+                if !looks.is_empty() {
+                    f(row * target.width() + col, &looks);
+                }
             }
         }
-        out
+    }
+
+    /// The columns and rows of `target` that the source's corners span, a cell wider each way
+    /// (rounding), clamped to the target.
+    fn footprint(&self, target: &GridGeometry) -> (std::ops::Range<usize>, std::ops::Range<usize>) {
+        let (mut lo, mut hi) = (
+            (f64::INFINITY, f64::INFINITY),
+            (f64::NEG_INFINITY, f64::NEG_INFINITY),
+        );
+        for corner in self.grid.geometry().corners() {
+            let (u, v) = target.to_cell_coords(&(self.pose * corner));
+            lo = (lo.0.min(u), lo.1.min(v));
+            hi = (hi.0.max(u), hi.1.max(v));
+        }
+        let span = |lo: f64, hi: f64, n: usize| {
+            if !(lo.is_finite() && hi.is_finite()) {
+                return 0..0;
+            }
+            let first = (lo.floor() - 1.0).clamp(0.0, n as f64) as usize;
+            let last = (hi.ceil() + 1.0).clamp(0.0, n as f64) as usize;
+            first..last.max(first)
+        };
+        (
+            span(lo.0, hi.0, target.width()),
+            span(lo.1, hi.1, target.height()),
+        )
     }
 }
 

@@ -75,9 +75,17 @@ impl LiveSession {
             .collect();
         let readings = self.sim.step();
         let t = Instant::now();
+        // Each robot's SLAM is its own: the robots think in parallel, in step with the world.
+        let mut work: Vec<(&mut RobotAgent, Vec<_>)> =
+            self.robots.iter_mut().map(|r| (r, Vec::new())).collect();
         for reading in &readings {
-            self.robots[reading.robot].observe(reading);
+            work[reading.robot].1.push(reading);
         }
+        crate::parallel::for_each_mut(&mut work, |(robot, readings)| {
+            for reading in readings.iter() {
+                robot.observe(reading);
+            }
+        });
         self.slam_seconds += t.elapsed().as_secs_f64();
         let t = Instant::now();
         let positions: Vec<_> = (0..self.sim.robot_count())

@@ -327,13 +327,23 @@ fn matcher(linear_window: f64, angular_window: f64) -> CorrelativeMatcher {
 }
 
 /// Aligns `b` to `a`. `hint`, a guess of the pose of B's frame in A's frame (a rendezvous), is
-/// searched around and verified like any other candidate. Both maps need walls; callers check.
+/// searched around first (as [`align_near`] does) and verified like any other candidate; only
+/// when nothing near it is accepted does the global search run, the hint among its candidates.
+/// A rendezvous measures the transform, so an alias far from it is no rival for a transform
+/// near it that the maps confirm, and the global search would cost four times the near one.
+/// Both maps need walls; callers check.
 pub fn align(
     a: &OccupancyGrid,
     b: &OccupancyGrid,
     options: &AlignOptions,
     hint: Option<Pose2>,
 ) -> Alignment {
+    if let Some(h) = hint {
+        let near = align_searching(a, b, options, Some(h), false);
+        if near.status == AlignStatus::Aligned {
+            return near;
+        }
+    }
     align_searching(a, b, options, hint, true)
 }
 

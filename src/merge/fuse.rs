@@ -43,33 +43,32 @@ pub fn covering_geometry(inputs: &[PlacedGrid], resolution: f64) -> Option<GridG
 /// with a resolution that is not a positive number.
 pub fn fuse(inputs: &[PlacedGrid], resolution: f64, rule: FusionRule) -> Option<OccupancyGrid> {
     let geometry = covering_geometry(inputs, resolution)?;
-    let samples: Vec<usize> = inputs
-        .iter()
-        .map(|p| {
-            (resolution / p.grid.geometry().resolution() - 1e-9)
-                .ceil()
-                .max(1.0) as usize
-        })
-        .collect();
-    let mut out = OccupancyGrid::new(geometry);
-    for row in 0..geometry.height() {
-        for col in 0..geometry.width() {
+    let mut states = vec![CellState::Unknown; geometry.len()];
+    let mut sums = vec![0.0f32; geometry.len()];
+    for p in inputs {
+        let (source, log_odds) = (p.grid.states(), p.grid.log_odds());
+        p.for_each_cell(&geometry, |cell, looks| {
             let mut state = CellState::Unknown;
-            let mut sum = 0.0f32;
-            for (p, &k) in inputs.iter().zip(&samples) {
-                let (s, l) = p.look_up(&geometry, col, row, k);
-                sum += l;
-                state = max_rule(state, s);
+            let (mut most, mut least) = (0.0f32, 0.0f32);
+            for &i in looks {
+                let l = log_odds[i];
+                (most, least) = (most.max(l), least.min(l));
+                state = max_rule(state, source[i]);
             }
-            out.log_odds_mut()[geometry.index(col, row)] = match rule {
-                FusionRule::LogOdds => sum,
-                FusionRule::Max => match state {
-                    CellState::Unknown => 0.0,
-                    CellState::Free => -CERTAIN_LOG_ODDS,
-                    CellState::Occupied => CERTAIN_LOG_ODDS,
-                },
-            };
-        }
+            sums[cell] += if most > 0.0 { most } else { least };
+            states[cell] = max_rule(states[cell], state);
+        });
+    }
+    let mut out = OccupancyGrid::new(geometry);
+    for ((l, state), sum) in out.log_odds_mut().iter_mut().zip(&states).zip(&sums) {
+        *l = match rule {
+            FusionRule::LogOdds => *sum,
+            FusionRule::Max => match state {
+                CellState::Unknown => 0.0,
+                CellState::Free => -CERTAIN_LOG_ODDS,
+                CellState::Occupied => CERTAIN_LOG_ODDS,
+            },
+        };
     }
     Some(out)
 }

@@ -23,7 +23,7 @@
 //! the rigid count, and asks more of them (see `align`).
 
 use super::acceptance::{Agreement, CellMap};
-use crate::grid::distance::squared_distance_transform;
+use crate::grid::distance::within_squared_distance;
 use crate::grid::{CellState, OccupancyGrid};
 use crate::pose::Pose2;
 
@@ -637,10 +637,7 @@ fn near_walls(map: &OccupancyGrid) -> Vec<bool> {
         .iter()
         .map(|s| *s == CellState::Occupied)
         .collect();
-    squared_distance_transform(g.width(), g.height(), &walls)
-        .into_iter()
-        .map(|d| d <= tolerance_sq)
-        .collect()
+    within_squared_distance(g.width(), g.height(), &walls, tolerance_sq)
 }
 
 #[cfg(test)]

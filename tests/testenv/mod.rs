@@ -37,8 +37,14 @@ impl TestEnv {
 
     /// Runs `mrmap args…` in the directory.
     pub fn run(&self, args: &[&str]) -> Outcome {
+        self.run_with(args, &[])
+    }
+
+    /// Runs `mrmap args…` in the directory with the environment variables `vars` set.
+    pub fn run_with(&self, args: &[&str], vars: &[(&str, &str)]) -> Outcome {
         let out = Command::new(env!("CARGO_BIN_EXE_mrmap"))
             .args(args)
+            .envs(vars.iter().copied())
             .current_dir(self.dir.path())
             .output()
             .expect("run mrmap");
