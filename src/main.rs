@@ -454,15 +454,14 @@ fn evaluate_merge(
 }
 
 /// `f` of every item, with a progress bar on stderr.
-fn with_progress<T, R>(items: &[T], f: impl Fn(&T) -> R) -> Vec<R> {
+/// `f` of every item over the cores (results in the items' order), with a progress bar.
+fn with_progress<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
     let bar = indicatif::ProgressBar::new(items.len() as u64);
-    let out = items
-        .iter()
-        .map(|item| {
-            bar.inc(1);
-            f(item)
-        })
-        .collect();
+    let out = mrmap::parallel::map(items, |item| {
+        let r = f(item);
+        bar.inc(1);
+        r
+    });
     bar.finish_and_clear();
     out
 }

@@ -680,6 +680,18 @@ fn building(
     bent: bool,
     doubled: bool,
 ) -> OccupancyGrid {
+    building_with(frame, sees, bent, doubled, |_, _| false)
+}
+
+/// [`building`] with the walls where `extra` says (in the building's frame) added: furniture
+/// or a shut door that one map saw and the other did not.
+fn building_with(
+    frame: Pose2,
+    sees: impl Fn(f64, f64) -> bool,
+    bent: bool,
+    doubled: bool,
+    extra: impl Fn(f64, f64) -> bool,
+) -> OccupancyGrid {
     use mrmap::grid::CellState::{Free, Occupied, Unknown};
     let on = |v: f64, at: f64| (v - at).abs() < 0.026;
     let wall = |x: f64, y: f64| {
@@ -694,7 +706,7 @@ fn building(
         let second = on(x, 8.0) && (3.0..=8.0).contains(&y) && !(6.0..7.0).contains(&y);
         let third = on(y, 4.0) && (8.0..=12.0).contains(&x) && !(9.5..10.5).contains(&x);
         let copy = doubled && on(x, 3.85) && (0.5..4.5).contains(&y);
-        outer || first || second || third || copy
+        outer || first || second || third || copy || extra(x, y)
     };
     drawn((-1.0, 9.0), (-1.0, 9.0), |x, y| {
         let w = frame * nalgebra::Point2::new(x, y);
@@ -783,4 +795,61 @@ fn an_alias_in_a_lattice_of_identical_rooms_is_still_refused_with_drift_toleranc
             al.reason
         );
     }
+}
+
+/// What one map holds and the other contradicts, confined to one corner, vetoes that corner and
+/// not the transform; the same contradictions spread through the overlap still refuse it.
+#[test]
+fn contradictions_confined_to_one_region_do_not_veto_a_right_transform() {
+    let fa = pose(-0.5, 0.0, 0.0);
+    let fb = pose(3.0, 0.5, 0.0) * pose(0.0, 0.0, 0.4) * pose(0.0, -1.0, 0.0);
+    let truth = fa.inverse() * fb;
+    let a = building(fa, |x, _| x < 10.5, false, false);
+    let on = |v: f64, at: f64| (v - at).abs() < 0.026;
+    // B saw 4 m of shelving along one wall of the middle room, where A saw free floor.
+    let confined = building_with(
+        fb,
+        |x, _| x > 3.0,
+        false,
+        false,
+        |x, y| on(y, 7.4) && (3.5..7.5).contains(&x),
+    );
+    let al = align(&a, &confined, &AlignOptions::default(), None);
+    assert_eq!(al.status, AlignStatus::Aligned, "{}", al.reason);
+    let best = al.hypotheses[0];
+    assert!(best.regional, "{best:?}");
+    assert!(best.contradicting_wall_m >= 3.0, "{best:?}");
+    assert_recovered(&a, &confined, &truth, "shelving in one room");
+    // As much wall, in four pieces through every part of the overlap.
+    let spread = building_with(
+        fb,
+        |x, _| x > 3.0,
+        false,
+        false,
+        |x, y| {
+            [(3.2, 1.0), (5.0, 6.0), (7.0, 2.0), (9.0, 6.0)]
+                .iter()
+                .any(|&(x0, y0)| on(y, y0) && (x0..x0 + 1.0).contains(&x))
+        },
+    );
+    let al = align(&a, &spread, &AlignOptions::default(), None);
+    assert_ne!(
+        al.status,
+        AlignStatus::Aligned,
+        "{:?}",
+        al.hypotheses.first()
+    );
+    // The answer itself, judged: refused once the contradictions are everywhere.
+    let judged = |b: &OccupancyGrid| {
+        mrmap::merge::align::refine_at(&a, b, &AlignOptions::default(), &truth).unwrap()
+    };
+    let (c, s) = (judged(&confined), judged(&spread));
+    assert!(c.valid && c.regional, "{c:?}");
+    assert!(!s.valid && !s.regional, "{s:?}");
+    assert!(
+        s.disputed_share > c.disputed_share,
+        "{} vs {}",
+        s.disputed_share,
+        c.disputed_share
+    );
 }

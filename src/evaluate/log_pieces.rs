@@ -165,47 +165,50 @@ pub fn pieces_of(
     rng: &mut ChaCha8Rng,
 ) -> Vec<PieceMap> {
     let reference: Vec<Pose2> = recording.scans.iter().map(|s| s.1).collect();
-    cuts(recording.scans.len(), rng)
+    // The draws first, in order; then the pieces' SLAM runs, in parallel.
+    let specs: Vec<(usize, (usize, usize), f64, u64)> = cuts(recording.scans.len(), rng)
         .into_iter()
         .enumerate()
-        .map(|(index, (s, e))| {
+        .map(|(index, cut)| {
             let resolution = if rng.random_bool(0.6) { 0.05 } else { 0.1 };
-            let noise_seed = rng.random::<u64>();
-            let start = reference[s];
-            let rebased: Vec<Pose2> = reference[s..e]
-                .iter()
-                .map(|p| start.inverse() * p)
-                .collect();
-            let odometry = perturb(&rebased, &options.odom_noise, noise_seed);
-            let mut slam = GridSlam::new(
-                SlamOptions {
-                    resolution,
-                    // The pieces are mapped as the benchmark's figures and tests were measured:
-                    // by the front end alone. With loop closure (seed 5) 18 of 86 cases merged
-                    // and 9 were broken, against 20 and 7; worth more seeds before switching.
-                    loop_closure: None,
-                    ..SlamOptions::for_logs()
-                },
-                recording.layout,
-            );
-            for ((time, _, ranges), odo) in recording.scans[s..e].iter().zip(&odometry) {
-                slam.process(*time, odo, ranges, None);
-            }
-            let trajectory: Vec<Pose2> = slam.trajectory().iter().map(|p| p.pose).collect();
-            let piece_reference = reference[s..e].to_vec();
-            let (frame_in_log, fit_residual_m) = fit_frame(&trajectory, &piece_reference, None);
-            PieceMap {
-                building: building.to_string(),
-                index,
-                scans: (s, e),
-                map: slam.map().expect("a piece has scans").cropped(1),
-                trajectory,
-                reference: piece_reference,
-                frame_in_log,
-                fit_residual_m,
-            }
+            (index, cut, resolution, rng.random::<u64>())
         })
-        .collect()
+        .collect();
+    crate::parallel::map(&specs, |&(index, (s, e), resolution, noise_seed)| {
+        let start = reference[s];
+        let rebased: Vec<Pose2> = reference[s..e]
+            .iter()
+            .map(|p| start.inverse() * p)
+            .collect();
+        let odometry = perturb(&rebased, &options.odom_noise, noise_seed);
+        let mut slam = GridSlam::new(
+            SlamOptions {
+                resolution,
+                // The pieces are mapped as the benchmark's figures and tests were measured:
+                // by the front end alone. With loop closure (seed 5) 18 of 86 cases merged
+                // and 9 were broken, against 20 and 7; worth more seeds before switching.
+                loop_closure: None,
+                ..SlamOptions::for_logs()
+            },
+            recording.layout,
+        );
+        for ((time, _, ranges), odo) in recording.scans[s..e].iter().zip(&odometry) {
+            slam.process(*time, odo, ranges, None);
+        }
+        let trajectory: Vec<Pose2> = slam.trajectory().iter().map(|p| p.pose).collect();
+        let piece_reference = reference[s..e].to_vec();
+        let (frame_in_log, fit_residual_m) = fit_frame(&trajectory, &piece_reference, None);
+        PieceMap {
+            building: building.to_string(),
+            index,
+            scans: (s, e),
+            map: slam.map().expect("a piece has scans").cropped(1),
+            trajectory,
+            reference: piece_reference,
+            frame_in_log,
+            fit_residual_m,
+        }
+    })
 }
 
 /// Scans of `piece` whose corrected pose lies within `reach` metres of one of `other`'s.

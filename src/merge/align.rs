@@ -123,6 +123,11 @@ pub struct Hypothesis {
     pub rigid_score: f64,
     /// Passes every threshold with the walls compared rigidly.
     pub rigid_valid: bool,
+    /// Share of the compared wall in disputed tiles (where contradictions outweigh matches),
+    /// under the drift tolerance; 0 when it was not counted.
+    pub disputed_share: f64,
+    /// Whether the verdict rests on the undisputed tiles alone (see [`super::verify`]).
+    pub regional: bool,
     /// Mean likelihood-field value of B's walls on A's finest field (what refinement maximised).
     pub fit: f64,
 }
@@ -311,6 +316,11 @@ const TOLERANT_SCORE_FACTOR: f64 = 2.0;
 /// leaves most cells agreeing and most walls matched (the real-map benchmark's right transforms
 /// have acceptance 0.92–0.99 and wall match 0.72–0.94 counted rigidly).
 const TOLERANT_MIN_ACCEPTANCE: f64 = 0.85;
+/// The largest share of the compared wall that disputed tiles may hold for a verdict on the
+/// undisputed tiles alone.
+const MAX_DISPUTED_SHARE: f64 = 0.2;
+/// How many times the least score the undisputed tiles must hold.
+const REGIONAL_SCORE_FACTOR: f64 = 3.0;
 const TOLERANT_MIN_WALL_MATCH: f64 = 0.6;
 const NO_PRIOR: MotionPrior = MotionPrior {
     sigma_m: 1e9,
@@ -784,10 +794,35 @@ fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hyp
     let tolerant = (!rigid_valid && !hopeless && options.drift != DriftTolerance::RIGID)
         .then(|| verifier.drift_tolerant_from(rigid, transform));
     let e = tolerant.unwrap_or(rigid);
+    let mut regional = false;
     let (valid, score) = match tolerant {
         // The tolerance is freedom to explain disagreement away: a verdict that rests on it
         // must rest on more shared wall.
-        Some(t) => passes(&t, TOLERANT_SCORE_FACTOR * options.min_score_m),
+        Some(t) => match passes(&t, TOLERANT_SCORE_FACTOR * options.min_score_m) {
+            (true, score) => (true, score),
+            // Contradictions confined to a few tiles (a door open in one run and shut in the
+            // other, a corner one SLAM run bent) veto those tiles, not the transform: the rest
+            // must then hold even more wall, and the disputed tiles stay a small share.
+            refused if t.disputed_share() <= MAX_DISPUTED_SHARE => {
+                let matched = (t.b_walls_matched + t.a_walls_matched)
+                    .saturating_sub(t.disputed_matched) as f64;
+                let in_free = (t.b_walls_in_free + t.a_walls_in_free)
+                    .saturating_sub(t.disputed_in_free) as f64;
+                let score = t.undisputed_net_wall_m().max(0.0);
+                let valid = t.agreement.acceptance() >= options.min_acceptance
+                    && matched / (matched + in_free).max(1.0) >= options.min_wall_match
+                    && t.overlap_m2() >= options.min_overlap_m2
+                    && matched / 2.0 * t.resolution >= options.min_matched_wall_m
+                    && constraint_m >= options.min_constraint_m;
+                if valid && score >= REGIONAL_SCORE_FACTOR * options.min_score_m {
+                    regional = true;
+                    (true, score)
+                } else {
+                    refused
+                }
+            }
+            refused => refused,
+        },
         None => (rigid_valid, rigid_score),
     };
     let (matched_wall_m, contradicting_wall_m) = (e.matched_wall_m(), e.contradicting_wall_m());
@@ -811,6 +846,8 @@ fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hyp
         valid,
         rigid_score,
         rigid_valid,
+        disputed_share: tolerant.map_or(0.0, |t| t.disputed_share()),
+        regional,
         fit: 0.0,
     }
 }

@@ -20,7 +20,11 @@
 //! also counted with a [`DriftTolerance`]: tile by tile under each tile's own small shift (a bend
 //! is a shift locally), a wall beside its own map's matched wall being that wall's copy, small
 //! blobs contradicting nothing. The aligner reads these figures only when no hypothesis passes
-//! the rigid count, and asks more of them (see `align`).
+//! the rigid count, and asks more of them (see `align`). What is left often sits in a few tiles
+//! that share almost no wall (a door shut in one run, shelving one robot saw: 4 m of such wall
+//! outweighs 40 m of shared wall): the tolerant count also says which share of the compared wall
+//! lies in disputed tiles, those whose contradictions outweigh their matches, and what the other
+//! tiles score, so that the aligner can judge a transform on the tiles that do not dispute it.
 
 use super::acceptance::{Agreement, CellMap};
 use crate::grid::distance::within_squared_distance;
@@ -53,6 +57,11 @@ pub struct Evidence {
     pub a_walls_in_free: usize,
     /// Cell size the counts are in (m).
     pub resolution: f64,
+    /// Of the matched wall cells (both directions), those in disputed tiles: tiles of the drift
+    /// tolerance where the contradictions outweigh the matches (0 in rigid evidence).
+    pub disputed_matched: usize,
+    /// Of the contradicting wall cells (both directions), those in disputed tiles.
+    pub disputed_in_free: usize,
 }
 
 impl Evidence {
@@ -77,6 +86,31 @@ impl Evidence {
         let matched = (self.b_walls_matched + self.a_walls_matched) as f64;
         let all = matched + (self.b_walls_in_free + self.a_walls_in_free) as f64;
         if all == 0.0 { 0.0 } else { matched / all }
+    }
+
+    /// [`Self::net_wall_m`] outside the disputed tiles: what the maps say where they do not
+    /// contradict each other wholesale.
+    pub fn undisputed_net_wall_m(&self) -> f64 {
+        let matched = (self.b_walls_matched + self.a_walls_matched)
+            .saturating_sub(self.disputed_matched) as f64
+            / 2.0;
+        let free = (self.b_walls_in_free + self.a_walls_in_free)
+            .saturating_sub(self.disputed_in_free) as f64;
+        (matched - CONTRADICTION_WEIGHT * free) * self.resolution
+    }
+
+    /// Share of the compared wall (matched, both directions, and contradicting) that lies in
+    /// disputed tiles.
+    pub fn disputed_share(&self) -> f64 {
+        let all = self.b_walls_matched
+            + self.a_walls_matched
+            + self.b_walls_in_free
+            + self.a_walls_in_free;
+        if all == 0 {
+            0.0
+        } else {
+            (self.disputed_matched + self.disputed_in_free) as f64 / all as f64
+        }
     }
 
     /// Area known in both (m²).
@@ -486,52 +520,69 @@ impl<'a> Verifier<'a> {
         let mut matched_a = vec![false; self.a_states.len()];
         let (mut b_free, mut a_free) = (Vec::new(), Vec::new());
         let mut sum = [0usize; 4];
+        // Per tile: matched wall cells (both directions) and contradicting ones.
+        let mut tile_matched = vec![0usize; tiles];
+        let mut tile_in_free = vec![0usize; tiles];
         for &(c, r) in &cells.b_walls {
             let Some((x0, y0)) = landing(c as f64, r as f64) else {
                 continue;
             };
-            let (dx, dy) = chosen[tile_of(x0, y0)];
+            let t = tile_of(x0, y0);
+            let (dx, dy) = chosen[t];
             match b_wall_meets(x0 + dx, y0 + dy) {
                 Some(Meets::Wall) => {
                     sum[0] += 1;
+                    tile_matched[t] += 1;
                     matched_b[(r * wb + c) as usize] = true;
                 }
-                Some(Meets::Free) => b_free.push((c, r)),
+                Some(Meets::Free) => b_free.push((c, r, t)),
                 _ => {}
             }
         }
         for &(c, r) in &cells.a_walls {
-            match a_wall_in_b(c, r, chosen[tile_of(c, r)]) {
+            let t = tile_of(c, r);
+            match a_wall_in_b(c, r, chosen[t]) {
                 Some(Meets::Wall) => {
                     sum[2] += 1;
+                    tile_matched[t] += 1;
                     matched_a[(r * wa + c) as usize] = true;
                 }
-                Some(Meets::Free) => a_free.push((c, r)),
+                Some(Meets::Free) => a_free.push((c, r, t)),
                 _ => {}
             }
         }
         let reach = self.doubled_cells;
-        let doubled = |cells: &[(i32, i32)], matched: &[bool], w: i32, h: i32, lone: &[bool]| {
-            cells
-                .iter()
-                .filter(|&&(c, r)| {
-                    !lone[(r * w + c) as usize]
-                        && !(-reach..=reach).any(|dy| {
-                            (-reach..=reach).any(|dx| {
-                                let (x, y) = (c + dx, r + dy);
-                                dx * dx + dy * dy <= reach * reach
-                                    && x >= 0
-                                    && y >= 0
-                                    && x < w
-                                    && y < h
-                                    && matched[(y * w + x) as usize]
-                            })
+        let mut contradicting =
+            |cells: &[(i32, i32, usize)], matched: &[bool], w: i32, h: i32, lone: &[bool]| {
+                let mut n = 0;
+                for &(c, r, t) in cells {
+                    let copy = (-reach..=reach).any(|dy| {
+                        (-reach..=reach).any(|dx| {
+                            let (x, y) = (c + dx, r + dy);
+                            dx * dx + dy * dy <= reach * reach
+                                && x >= 0
+                                && y >= 0
+                                && x < w
+                                && y < h
+                                && matched[(y * w + x) as usize]
                         })
-                })
-                .count()
-        };
-        sum[1] = doubled(&b_free, &matched_b, wb, hb, &cells.lone_b);
-        sum[3] = doubled(&a_free, &matched_a, wa, ha, &cells.lone_a);
+                    });
+                    if !lone[(r * w + c) as usize] && !copy {
+                        n += 1;
+                        tile_in_free[t] += 1;
+                    }
+                }
+                n
+            };
+        sum[1] = contradicting(&b_free, &matched_b, wb, hb, &cells.lone_b);
+        sum[3] = contradicting(&a_free, &matched_a, wa, ha, &cells.lone_a);
+        // A disputed tile: its contradictions outweigh its matches (both directions count half).
+        for (m, f) in tile_matched.iter().zip(&tile_in_free) {
+            if CONTRADICTION_WEIGHT * *f as f64 > *m as f64 / 2.0 {
+                e.disputed_matched += m;
+                e.disputed_in_free += f;
+            }
+        }
         // What the shifts cost is paid in matched wall (both directions count half each).
         let paid = (2.0 * cost * shifted_tiles as f64).round() as usize;
         let (pay_b, pay_a) = (paid / 2, paid - paid / 2);
@@ -554,6 +605,8 @@ impl<'a> Verifier<'a> {
             b_walls_in_free: 0,
             a_walls_in_free: 0,
             resolution: self.a.geometry().resolution(),
+            disputed_matched: 0,
+            disputed_in_free: 0,
         };
         use CellState::{Free, Occupied, Unknown};
         let map = CellMap::new(self.a.geometry(), self.b.geometry(), b_in_a);
