@@ -10,6 +10,60 @@ fn parent_dir(path: &Path) -> Option<&Path> {
     path.parent().filter(|p| !p.as_os_str().is_empty())
 }
 
+/// Whether process `pid` is gone (so a staging entry it left can go too). Where that cannot be
+/// told, it is not gone.
+fn process_is_gone(pid: u32) -> bool {
+    #[cfg(unix)]
+    {
+        let Ok(pid) = libc::pid_t::try_from(pid) else {
+            return false;
+        };
+        // Signal 0 checks existence without sending anything; EPERM means someone else's.
+        // SAFETY: kill with signal 0 has no effect on any process.
+        let alive = unsafe { libc::kill(pid, 0) } == 0
+            || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH);
+        !alive
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = pid;
+        false
+    }
+}
+
+/// Removes what runs killed before they finished left beside `path`: its hidden staging folders
+/// and temporary files (`.<name>.partial-<pid>`, `.<name>.tmp-<pid>`) whose process is gone. A
+/// live run's are left alone. Failures are ignored: the sweep is tidying, not the run's work.
+fn sweep_dead_runs(path: &Path) {
+    let Some(name) = path.file_name().map(|n| n.to_string_lossy().into_owned()) else {
+        return;
+    };
+    let parent = parent_dir(path).unwrap_or(Path::new("."));
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let file = entry.file_name().to_string_lossy().into_owned();
+        let pid = ["partial", "tmp"].iter().find_map(|tag| {
+            file.strip_prefix(&format!(".{name}.{tag}-"))?
+                .parse::<u32>()
+                .ok()
+        });
+        let Some(pid) = pid else {
+            continue;
+        };
+        if pid == std::process::id() || !process_is_gone(pid) {
+            continue;
+        }
+        let p = entry.path();
+        let _ = if p.is_dir() {
+            std::fs::remove_dir_all(&p)
+        } else {
+            std::fs::remove_file(&p)
+        };
+    }
+}
+
 fn staging_name(path: &Path, tag: &str) -> PathBuf {
     let name = path
         .file_name()
@@ -25,6 +79,7 @@ pub fn write_file_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
     if let Some(parent) = parent_dir(path) {
         std::fs::create_dir_all(parent).map_err(|e| Error::output(parent, e))?;
     }
+    sweep_dead_runs(path);
     let tmp = staging_name(path, "tmp");
     std::fs::write(&tmp, bytes)
         .and_then(|_| std::fs::rename(&tmp, path))
@@ -75,6 +130,7 @@ impl StagedDir {
                 ));
             }
         }
+        sweep_dead_runs(target);
         let staging = staging_name(target, "partial");
         if staging.exists() {
             std::fs::remove_dir_all(&staging).map_err(|e| Error::output(&staging, e))?;
@@ -176,5 +232,34 @@ mod tests {
                     .is_bad_input()
             );
         }
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_later_run_removes_what_a_killed_run_left_and_spares_a_live_ones() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("out");
+        // A process that has ended, and one that is alive (this test's parent).
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let dead = child.id();
+        child.wait().unwrap();
+        // SAFETY: getppid has no preconditions.
+        let live = unsafe { libc::getppid() } as u32;
+        let left = |tag: &str, pid: u32| dir.path().join(format!(".out.{tag}-{pid}"));
+        std::fs::create_dir_all(left("partial", dead).join("robots")).unwrap();
+        std::fs::write(left("partial", dead).join("robots/map.pgm"), "half").unwrap();
+        std::fs::write(left("tmp", dead), "half").unwrap();
+        std::fs::create_dir(left("partial", live)).unwrap();
+        // Another output's leftovers are not this one's to remove.
+        let other = dir.path().join(format!(".other.partial-{dead}"));
+        std::fs::create_dir(&other).unwrap();
+        let staged = StagedDir::new(&target, "done").unwrap();
+        std::fs::write(staged.path("done").unwrap(), "").unwrap();
+        staged.commit().unwrap();
+        assert!(!left("partial", dead).exists(), "a dead run's folder stays");
+        assert!(!left("tmp", dead).exists(), "a dead run's file stays");
+        assert!(left("partial", live).exists(), "a live run's folder went");
+        assert!(other.exists());
+        assert!(target.join("done").exists());
     }
 }
