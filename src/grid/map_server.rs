@@ -111,11 +111,29 @@ impl MapServerMap {
 
     /// Reads `yaml` and the image it names.
     pub fn load(yaml: &Path) -> Result<Self> {
+        Self::load_within(yaml, usize::MAX)
+    }
+
+    /// [`Self::load`], refusing an image of more than `max_cells` pixels from its header, before
+    /// it is decoded (a 20000 × 20000 PNG of a few megabytes decodes into gigabytes).
+    pub fn load_within(yaml: &Path, max_cells: usize) -> Result<Self> {
         let text = std::fs::read_to_string(yaml)
             .map_err(|e| Error::bad_input(yaml, format!("cannot read map metadata: {e}")))?;
         let meta = parse_yaml(yaml, &text)?;
         let image_path = yaml.parent().unwrap_or(Path::new(".")).join(&meta.image);
-        let pixels = read_gray_image(&image_path)?;
+        let bytes = std::fs::read(&image_path)
+            .map_err(|e| Error::bad_input(&image_path, format!("cannot read image: {e}")))?;
+        if let Ok((w, h)) = image::ImageReader::new(std::io::Cursor::new(&bytes))
+            .with_guessed_format()
+            .and_then(|r| r.into_dimensions().map_err(std::io::Error::other))
+            && (w as usize).saturating_mul(h as usize) > max_cells
+        {
+            return Err(Error::bad_input(
+                yaml,
+                format!("{w} × {h} cells is over the limit of {max_cells} (--max-cells)"),
+            ));
+        }
+        let pixels = decode_gray_image(&image_path, &bytes)?;
         let geometry = GridGeometry::from_origin_xy_yaw(
             meta.resolution,
             meta.origin,
@@ -585,6 +603,51 @@ mod tests {
                 let back = MapServerMap::load(&yaml).unwrap();
                 assert_eq!(back, m, "mode {mode:?} negate {negate} {ext}");
             }
+        }
+    }
+
+    /// An image's size is read from its header and refused before anything is decoded: these
+    /// headers promise 20000 × 20000 pixels and hold none, so only the header can have spoken.
+    #[test]
+    fn an_image_over_the_limit_is_refused_from_its_header() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+        let mut ihdr = b"IHDR".to_vec();
+        ihdr.extend_from_slice(&20000u32.to_be_bytes());
+        ihdr.extend_from_slice(&20000u32.to_be_bytes());
+        ihdr.extend_from_slice(&[8, 0, 0, 0, 0]);
+        let mut crc = flate2::Crc::new();
+        crc.update(&ihdr);
+        png.extend_from_slice(&13u32.to_be_bytes());
+        png.extend_from_slice(&ihdr);
+        png.extend_from_slice(&crc.sum().to_be_bytes());
+        // An empty data chunk: where a reader stops reading the header.
+        let mut crc = flate2::Crc::new();
+        crc.update(b"IDAT");
+        png.extend_from_slice(&0u32.to_be_bytes());
+        png.extend_from_slice(b"IDAT");
+        png.extend_from_slice(&crc.sum().to_be_bytes());
+        for (name, bytes) in [
+            ("big.png", png),
+            ("big.pgm", b"P5\n20000 20000\n255\n".to_vec()),
+        ] {
+            std::fs::write(dir.path().join(name), bytes).unwrap();
+            let yaml = dir.path().join(format!("{name}.yaml"));
+            std::fs::write(
+                &yaml,
+                format!("image: {name}\nresolution: 0.05\norigin: [0, 0, 0]\n"),
+            )
+            .unwrap();
+            let err = MapServerMap::load_within(&yaml, 4_000_000)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains("20000 × 20000") && err.contains("--max-cells") && err.contains(name),
+                "{err}"
+            );
+            // Without a limit the header passes, and decoding finds no pixels.
+            let err = MapServerMap::load(&yaml).unwrap_err().to_string();
+            assert!(err.contains("not a readable"), "{err}");
         }
     }
 

@@ -158,7 +158,7 @@ pub fn parse_hint(text: &str) -> Result<(usize, usize, Pose2)> {
 
 /// Loads and checks one input.
 pub fn load_input(path: &Path, max_cells: usize) -> Result<OccupancyGrid> {
-    let map = MapServerMap::load(path)?;
+    let map = MapServerMap::load_within(path, max_cells)?;
     let g = map.geometry;
     if g.len() > max_cells {
         return Err(Error::bad_input(
