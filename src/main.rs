@@ -453,8 +453,8 @@ fn evaluate_merge(
     Ok(())
 }
 
-/// `f` of every item, with a progress bar on stderr.
-/// `f` of every item over the cores (results in the items' order), with a progress bar.
+/// `f` of every item over the cores (results in the items' order), with a progress bar on
+/// stderr.
 fn with_progress<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
     let bar = indicatif::ProgressBar::new(items.len() as u64);
     let out = mrmap::parallel::map(items, |item| {

@@ -506,11 +506,11 @@ impl Exchange {
                 .enumerate()
                 .flat_map(|(k, (_, _, _, plan))| (0..plan.jobs.len()).map(move |j| (k, j)))
                 .collect();
-            let mut done = crate::parallel::map(&jobs, |&(k, j)| ready[k].3.jobs[j].run());
-            done.reverse();
+            let done = crate::parallel::map(&jobs, |&(k, j)| ready[k].3.jobs[j].run());
+            let mut done = done.into_iter();
             let mut merged = Vec::with_capacity(ready.len());
             for (m, sources, received, plan) in ready {
-                let mine: Vec<_> = (0..plan.jobs.len()).filter_map(|_| done.pop()).collect();
+                let mine: Vec<_> = done.by_ref().take(plan.jobs.len()).collect();
                 // A copy learns while the sources borrow the inbox; it replaces the original below.
                 let mut merger = self.merger(m).clone();
                 let round = merger.apply(&sources, plan, mine);

@@ -140,13 +140,24 @@ mod tests {
             .collect()
     }
 
+    /// A grid of sides under `max_side` whose features have the density `case` picks (none to
+    /// half the cells).
+    fn random_features(
+        rng: &mut rand_chacha::ChaCha8Rng,
+        case: usize,
+        max_side: usize,
+    ) -> (usize, usize, Vec<bool>) {
+        let (w, h) = (rng.random_range(1..max_side), rng.random_range(1..max_side));
+        let density = [0.0, 0.02, 0.1, 0.5][case % 4];
+        let feat = (0..w * h).map(|_| rng.random::<f64>() < density).collect();
+        (w, h, feat)
+    }
+
     #[test]
     fn within_a_distance_is_the_transform_thresholded() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
         for case in 0..40 {
-            let (w, h) = (rng.random_range(1..40), rng.random_range(1..40));
-            let density = [0.0, 0.02, 0.1, 0.5][case % 4];
-            let feat: Vec<bool> = (0..w * h).map(|_| rng.random::<f64>() < density).collect();
+            let (w, h, feat) = random_features(&mut rng, case, 40);
             let d = squared_distance_transform(w, h, &feat);
             for max_sq in [0.0, 1.0, 2.0, 2.5, 4.0, 8.0, 30.0] {
                 let expected: Vec<bool> = d.iter().map(|&x| x <= max_sq).collect();
@@ -163,9 +174,7 @@ mod tests {
     fn matches_brute_force_on_random_grids() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         for case in 0..40 {
-            let (w, h) = (rng.random_range(1..25), rng.random_range(1..25));
-            let density = [0.0, 0.02, 0.1, 0.5][case % 4];
-            let feat: Vec<bool> = (0..w * h).map(|_| rng.random::<f64>() < density).collect();
+            let (w, h, feat) = random_features(&mut rng, case, 25);
             assert_eq!(
                 squared_distance_transform(w, h, &feat),
                 brute_force(w, h, &feat),

@@ -804,21 +804,12 @@ fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hyp
             // other, a corner one SLAM run bent) veto those tiles, not the transform: the rest
             // must then hold even more wall, and the disputed tiles stay a small share.
             refused if t.disputed_share() <= MAX_DISPUTED_SHARE => {
-                let matched = (t.b_walls_matched + t.a_walls_matched)
-                    .saturating_sub(t.disputed_matched) as f64;
-                let in_free = (t.b_walls_in_free + t.a_walls_in_free)
-                    .saturating_sub(t.disputed_in_free) as f64;
-                let score = t.undisputed_net_wall_m().max(0.0);
-                let valid = t.agreement.acceptance() >= options.min_acceptance
-                    && matched / (matched + in_free).max(1.0) >= options.min_wall_match
-                    && t.overlap_m2() >= options.min_overlap_m2
-                    && matched / 2.0 * t.resolution >= options.min_matched_wall_m
-                    && constraint_m >= options.min_constraint_m;
-                if valid && score >= REGIONAL_SCORE_FACTOR * options.min_score_m {
-                    regional = true;
-                    (true, score)
-                } else {
-                    refused
+                match passes(&t.undisputed(), REGIONAL_SCORE_FACTOR * options.min_score_m) {
+                    (true, score) => {
+                        regional = true;
+                        (true, score)
+                    }
+                    _ => refused,
                 }
             }
             refused => refused,

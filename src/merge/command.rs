@@ -160,6 +160,7 @@ pub fn parse_hint(text: &str) -> Result<(usize, usize, Pose2)> {
 pub fn load_input(path: &Path, max_cells: usize) -> Result<OccupancyGrid> {
     let map = MapServerMap::load_within(path, max_cells)?;
     let g = map.geometry;
+    // Checked again once decoded: for a header the size check could not read.
     if g.len() > max_cells {
         return Err(Error::bad_input(
             path,

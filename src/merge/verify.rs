@@ -88,15 +88,22 @@ impl Evidence {
         if all == 0.0 { 0.0 } else { matched / all }
     }
 
-    /// [`Self::net_wall_m`] outside the disputed tiles: what the maps say where they do not
-    /// contradict each other wholesale.
-    pub fn undisputed_net_wall_m(&self) -> f64 {
-        let matched = (self.b_walls_matched + self.a_walls_matched)
-            .saturating_sub(self.disputed_matched) as f64
-            / 2.0;
-        let free = (self.b_walls_in_free + self.a_walls_in_free)
-            .saturating_sub(self.disputed_in_free) as f64;
-        (matched - CONTRADICTION_WEIGHT * free) * self.resolution
+    /// The evidence outside the disputed tiles: what the maps say where they do not contradict
+    /// each other wholesale. The cell agreement is the whole overlap's. The disputed counts are
+    /// kept for both directions together, so each kind's remainder is held by B's count (every
+    /// figure reads the two directions' sum).
+    pub fn undisputed(&self) -> Evidence {
+        Evidence {
+            b_walls_matched: (self.b_walls_matched + self.a_walls_matched)
+                .saturating_sub(self.disputed_matched),
+            a_walls_matched: 0,
+            b_walls_in_free: (self.b_walls_in_free + self.a_walls_in_free)
+                .saturating_sub(self.disputed_in_free),
+            a_walls_in_free: 0,
+            disputed_matched: 0,
+            disputed_in_free: 0,
+            ..*self
+        }
     }
 
     /// Share of the compared wall (matched, both directions, and contradicting) that lies in
