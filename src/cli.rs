@@ -59,6 +59,9 @@ pub enum Command {
         /// replaces it, e.g. one merged offline.
         #[arg(long)]
         global: Option<PathBuf>,
+        /// Refuse a `--global` map larger than this many cells.
+        #[arg(long, default_value_t = mrmap::grid::map_server::DEFAULT_MAX_CELLS)]
+        max_cells: usize,
     },
     /// Grid SLAM on a recorded log (an mrmap scan log or a CARMEN log, plain or .gz).
     Slam {
@@ -106,6 +109,9 @@ pub enum Command {
         /// Draw the map over the truth (PNG).
         #[arg(long)]
         picture: Option<PathBuf>,
+        /// Refuse a map or truth larger than this many cells.
+        #[arg(long, default_value_t = mrmap::grid::map_server::DEFAULT_MAX_CELLS)]
+        max_cells: usize,
     },
     /// Measure the merge engine on pairs of views with a known answer (the evaluation harness).
     EvaluateMerge {
@@ -137,11 +143,21 @@ pub enum Command {
         /// (--different is then per log, at most 8; --per-band and --data do not apply).
         #[arg(long)]
         logs: Option<PathBuf>,
+        /// Measure on partial maps made inside the simulator instead: robots on different tours
+        /// of Stage's floorplans in this folder (cave.png, autolab.png, hospital_section.png,
+        /// willow-full.pgm, e.g. ../shared/data/maps), each mapping with its own SLAM and
+        /// odometry noise (--different is then per floorplan, at most 8).
+        #[arg(long, conflicts_with = "logs")]
+        floorplans: Option<PathBuf>,
+        /// With --floorplans: robots (tours, maps) per floorplan.
+        #[arg(long, default_value_t = 4)]
+        robots: usize,
         /// With --logs: the odometry noise of every piece (a1,a2,a3,a4); default a quarter of
-        /// 0.05,0.01,0.05,0.01.
+        /// 0.05,0.01,0.05,0.01. With --floorplans: every robot's; default the simulator's
+        /// 0.02,0.005,0.02,0.005.
         #[arg(long, value_name = "A1,A2,A3,A4")]
         odom_noise: Option<String>,
-        /// With --logs: write every piece map and cases.json here, for another merger to be run
+        /// With --logs or --floorplans: write every piece map and cases.json here, for another merger to be run
         /// on the same pairs (scripts/mexplore_compare.py).
         #[arg(long)]
         save_cases: Option<PathBuf>,

@@ -5,6 +5,7 @@ mod cli;
 
 use clap::Parser;
 use cli::{Cli, Command};
+use mrmap::evaluate::log_pieces::{PieceMap, RealCase};
 use mrmap::run::{Report, RunOptions, run};
 use mrmap::scenario::{OdometryNoise, builtin};
 use mrmap::score::{AbsoluteError, RelativeError};
@@ -82,9 +83,11 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             screenshot,
             at,
             global,
+            max_cells,
         }) => {
             let shot = screenshot.map(|path| (path, at));
             let scenario = builtin::resolve(&scenario)?;
+            let global = global.map(|path| (path, max_cells));
             view(scenario, out, seed, speed, play, shot, global)?;
             Ok(ExitCode::SUCCESS)
         }
@@ -176,6 +179,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             align,
             json,
             picture,
+            max_cells,
         }) => {
             use mrmap::score::command::{Placement, parse_pose, score_files};
             let placement = match (pose, align) {
@@ -184,7 +188,14 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 (None, false) => Placement::Pose(mrmap::pose::Pose2::identity()),
                 (Some(_), true) => unreachable!("clap rejects --pose with --align"),
             };
-            let r = score_files(&map, &truth, placement, json.as_ref(), picture.as_ref())?;
+            let r = score_files(
+                &map,
+                &truth,
+                placement,
+                max_cells,
+                json.as_ref(),
+                picture.as_ref(),
+            )?;
             print_score(&r);
             Ok(ExitCode::SUCCESS)
         }
@@ -196,39 +207,57 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             json,
             ambiguity_ratio,
             logs,
+            floorplans,
+            robots,
             odom_noise,
             save_cases,
             rigid,
         }) => {
             let options = mrmap::merge::command::align_options(ambiguity_ratio, rigid)?;
-            match logs {
-                Some(_) if data.is_some() => {
+            let real = logs.is_some() || floorplans.is_some();
+            if real && data.is_some() {
+                return Err(mrmap::Error::bad_input(
+                    "--data",
+                    "not with --logs or --floorplans (the shared maps are for the synthetic harness)",
+                )
+                .into());
+            }
+            if !real && (odom_noise.is_some() || save_cases.is_some()) {
+                return Err(mrmap::Error::bad_input(
+                    "--odom-noise, --save-cases",
+                    "only with --logs or --floorplans",
+                )
+                .into());
+            }
+            let noise = odom_noise.as_deref().map(parse_noise).transpose()?;
+            if let Some(dir) = logs {
+                let real = mrmap::evaluate::log_pieces::LogBenchmarkOptions {
+                    seed,
+                    odom_noise: noise.unwrap_or(mrmap::evaluate::log_pieces::DEFAULT_NOISE),
+                    different_per_log: different.min(8),
+                    align: options,
+                };
+                let (pieces, cases) = log_pieces_of(&dir, &real)?;
+                evaluate_pieces(&pieces, &cases, &options, json, save_cases)?;
+            } else if let Some(dir) = floorplans {
+                if robots < 2 {
                     return Err(mrmap::Error::bad_input(
-                        "--data",
-                        "not with --logs (the shared maps are for the synthetic harness)",
+                        "--robots",
+                        format!("{robots}: at least two robots make a pair"),
                     )
                     .into());
                 }
-                Some(dir) => {
-                    let noise = odom_noise.as_deref().map(parse_noise).transpose()?;
-                    let real = mrmap::evaluate::log_pieces::LogBenchmarkOptions {
-                        seed,
-                        odom_noise: noise.unwrap_or(mrmap::evaluate::log_pieces::DEFAULT_NOISE),
-                        different_per_log: different.min(8),
-                        align: options,
-                    };
-                    evaluate_logs(&dir, &real, json, save_cases)?;
-                }
-                None => {
-                    if odom_noise.is_some() || save_cases.is_some() {
-                        return Err(mrmap::Error::bad_input(
-                            "--odom-noise, --save-cases",
-                            "only with --logs",
-                        )
-                        .into());
-                    }
-                    evaluate_merge(per_band, different, seed, data, json, &options)?
-                }
+                let tours = mrmap::evaluate::floorplan_tours::FloorplanBenchmarkOptions {
+                    seed,
+                    robots,
+                    odom_noise: noise.unwrap_or_default(),
+                    different_per_plan: different.min(8),
+                    align: options,
+                };
+                let (pieces, cases) = floorplan_maps_of(&dir, &tours)?;
+                evaluate_pieces(&pieces, &cases, &options, json, save_cases)?;
+            } else {
+                evaluate_merge(per_band, different, seed, data, json, &options)?
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -313,7 +342,7 @@ fn view(
     speed: f64,
     play: bool,
     screenshot: Option<(PathBuf, f64)>,
-    global: Option<PathBuf>,
+    global: Option<(PathBuf, usize)>,
 ) -> anyhow::Result<()> {
     use mrmap::view::{AutoScreenshot, ViewerOptions};
     let bad = |m: String| mrmap::Error::bad_input("mrmap view", m);
@@ -325,10 +354,6 @@ fn view(
     {
         return Err(bad(format!("--at must be a time in seconds, not {at}")).into());
     }
-    let global = match global {
-        Some(path) => Some(mrmap::grid::MapServerMap::load(&path)?.to_occupancy()),
-        None => None,
-    };
     if let Some(seed) = seed {
         scenario.seed = seed;
     }
@@ -337,6 +362,12 @@ fn view(
         play: play || screenshot.is_some(),
         speed,
         auto_screenshot: screenshot.map(|(path, at)| AutoScreenshot { at, path }),
+    };
+    let global = match global {
+        Some((path, max_cells)) => {
+            Some(mrmap::grid::MapServerMap::load_within(&path, max_cells)?.to_occupancy())
+        }
+        None => None,
     };
     mrmap::view::run(scenario, options, global)?;
     Ok(())
@@ -350,7 +381,7 @@ fn view(
     _: f64,
     _: bool,
     _: Option<(PathBuf, f64)>,
-    _: Option<PathBuf>,
+    _: Option<(PathBuf, usize)>,
 ) -> anyhow::Result<()> {
     Err(mrmap::Error::bad_input(
         "mrmap view",
@@ -466,16 +497,11 @@ fn with_progress<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> V
     out
 }
 
-fn evaluate_logs(
+fn log_pieces_of(
     dir: &Path,
     options: &mrmap::evaluate::log_pieces::LogBenchmarkOptions,
-    json: Option<PathBuf>,
-    save_cases: Option<PathBuf>,
-) -> anyhow::Result<()> {
-    use mrmap::evaluate::log_pieces::{
-        self, RealCaseResult, build, logs_in, run_case, summarise_by,
-    };
-    use mrmap::merge::evaluation::Outcome;
+) -> anyhow::Result<(Vec<PieceMap>, Vec<RealCase>)> {
+    use mrmap::evaluate::log_pieces::{self, build, logs_in};
     if !dir.is_dir() {
         return Err(mrmap::Error::bad_input(dir, "not a folder").into());
     }
@@ -487,9 +513,41 @@ fn evaluate_logs(
             .collect::<Vec<_>>()
             .join(", ")
     );
-    let (pieces, cases) = build(&logs, options)?;
-    let results: Vec<RealCaseResult> =
-        with_progress(&cases, |c| run_case(c, &pieces, &options.align));
+    Ok(build(&logs, options)?)
+}
+
+fn floorplan_maps_of(
+    dir: &Path,
+    options: &mrmap::evaluate::floorplan_tours::FloorplanBenchmarkOptions,
+) -> anyhow::Result<(Vec<PieceMap>, Vec<RealCase>)> {
+    use mrmap::evaluate::floorplan_tours::{build, floorplans_in};
+    if !dir.is_dir() {
+        return Err(mrmap::Error::bad_input(dir, "not a folder").into());
+    }
+    let plans = floorplans_in(dir)?;
+    eprintln!(
+        "floorplans: {} ({} robots each on its own tour, each mapping with its own SLAM)",
+        plans
+            .iter()
+            .map(|p| p.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", "),
+        options.robots
+    );
+    Ok(build(&plans, options)?)
+}
+
+/// The report of a benchmark of partial maps made by SLAM runs (log pieces or simulated tours).
+fn evaluate_pieces(
+    pieces: &[PieceMap],
+    cases: &[RealCase],
+    align: &mrmap::merge::AlignOptions,
+    json: Option<PathBuf>,
+    save_cases: Option<PathBuf>,
+) -> anyhow::Result<()> {
+    use mrmap::evaluate::log_pieces::{self, RealCaseResult, run_case, summarise_by};
+    use mrmap::merge::evaluation::Outcome;
+    let results: Vec<RealCaseResult> = with_progress(cases, |c| run_case(c, pieces, align));
     let by_band = summarise_by(&results, |r| r.band.clone());
     let by_building = summarise_by(&results, |r| {
         if r.band == log_pieces::DIFFERENT {
@@ -561,7 +619,7 @@ fn evaluate_logs(
         );
     }
     if let Some(dir) = save_cases {
-        log_pieces::save_cases(&dir, &pieces, &cases, &results)?;
+        log_pieces::save_cases(&dir, pieces, cases, &results)?;
     }
     if let Some(path) = json {
         let fits: Vec<_> = pieces

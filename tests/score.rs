@@ -87,7 +87,8 @@ fn bad_input_exits_2_with_a_clear_message() {
     let env = TestEnv::new();
     run_arena(&env);
     let map = "sim/robots/robot_0/map.yaml";
-    let cases: [(&[&str], &str); 5] = [
+    let cases: [(&[&str], &str); 6] = [
+        (&["--max-cells", "1000"], "over the limit of 1000"),
         (&["--pose", "1,2"], "--pose"),
         (&["--pose", "a,b,c"], "--pose"),
         (&["--pose", "500,500,0"], "does not overlap"),

@@ -211,3 +211,29 @@ fn without_a_display_it_says_so_in_one_line_and_exits_2() {
     assert!(err.contains("no display"), "{err}");
     assert!(out.stdout.is_empty());
 }
+
+#[test]
+fn a_global_map_over_the_size_limit_is_refused_before_anything_opens() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut pgm = b"P5\n40 40\n255\n".to_vec();
+    pgm.extend(std::iter::repeat_n(254u8, 1600));
+    std::fs::write(dir.path().join("big.pgm"), pgm).unwrap();
+    std::fs::write(
+        dir.path().join("big.yaml"),
+        "image: big.pgm\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
+    )
+    .unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_mrmap"))
+        .args(["view", "classroom-three", "--max-cells", "1000", "--global"])
+        .arg(dir.path().join("big.yaml"))
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("big.yaml") && err.contains("40 × 40 cells is over the limit of 1000"),
+        "{err}"
+    );
+}

@@ -91,21 +91,40 @@ impl PieceMap {
 /// (Umeyama without scale), and the RMS distance left. `None` for fewer than two points.
 pub fn fit_rigid(from: &[Point2<f64>], to: &[Point2<f64>]) -> Option<(Pose2, f64)> {
     assert_eq!(from.len(), to.len(), "one target per point");
+    let headless = |p: &Point2<f64>| pose(p.x, p.y, 0.0);
+    let (from, to): (Vec<Pose2>, Vec<Pose2>) = (
+        from.iter().map(headless).collect(),
+        to.iter().map(headless).collect(),
+    );
+    fit_poses(&from, &to, 0.0)
+}
+
+/// The rigid transform that best carries the poses `from` onto `to`: their positions in the
+/// least-squares sense, and their headings too, a radian weighing as `heading_scale_m` metres
+/// (the headings' unit vectors, scaled, join the centred positions in Umeyama's sums, so the
+/// rotation stays closed-form). Headings pin the rotation down where the positions cannot: a
+/// short or straight stretch of trajectory. Returns the RMS distance left between positions.
+pub fn fit_poses(from: &[Pose2], to: &[Pose2], heading_scale_m: f64) -> Option<(Pose2, f64)> {
+    assert_eq!(from.len(), to.len(), "one target per pose");
     if from.len() < 2 {
         return None;
     }
     let n = from.len() as f64;
-    let mean = |p: &[Point2<f64>]| {
+    let mean = |p: &[Pose2]| {
         p.iter()
-            .fold(nalgebra::Vector2::zeros(), |s, q| s + q.coords)
+            .fold(nalgebra::Vector2::zeros(), |s, q| s + q.translation.vector)
             / n
     };
     let (mf, mt) = (mean(from), mean(to));
     let (mut dot, mut cross) = (0.0, 0.0);
+    let w = heading_scale_m * heading_scale_m;
     for (f, t) in from.iter().zip(to) {
-        let (a, b) = (f.coords - mf, t.coords - mt);
+        let (a, b) = (f.translation.vector - mf, t.translation.vector - mt);
         dot += a.x * b.x + a.y * b.y;
         cross += a.x * b.y - a.y * b.x;
+        let turn = t.rotation.angle() - f.rotation.angle();
+        dot += w * turn.cos();
+        cross += w * turn.sin();
     }
     let theta = cross.atan2(dot);
     let rotation = nalgebra::Rotation2::new(theta);
@@ -114,14 +133,44 @@ pub fn fit_rigid(from: &[Point2<f64>], to: &[Point2<f64>]) -> Option<(Pose2, f64
     let sq: f64 = from
         .iter()
         .zip(to)
-        .map(|(f, t)| (fitted * f - t).norm_squared())
+        .map(|(f, t)| {
+            (fitted * Point2::from(f.translation.vector) - Point2::from(t.translation.vector))
+                .norm_squared()
+        })
         .sum();
     Some((fitted, (sq / n).sqrt()))
 }
 
+/// How much a reference's headings weigh in a frame fit (a radian as this many metres), by where
+/// the reference comes from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ReferenceHeadings {
+    /// A log's corrected poses: positions only. Weighing their headings as 1 m per radian moved
+    /// three truths of held-out seeds 5-8 by 0.4-0.6°, one towards the merge the walls find and
+    /// two away from it, so the walls do not side with them.
+    Estimated,
+    /// The simulator's true poses: exact headings, which pin the rotation down where a short or
+    /// straight stretch of trajectory cannot.
+    Exact,
+}
+
+impl ReferenceHeadings {
+    fn scale_m(self) -> f64 {
+        match self {
+            Self::Estimated => 0.0,
+            Self::Exact => 1.0,
+        }
+    }
+}
+
 /// The frame fit of `estimate` (map frame) to `reference` (log frame) over the scans `subset`
 /// (all of them when `None`).
-fn fit_frame(estimate: &[Pose2], reference: &[Pose2], subset: Option<&[usize]>) -> (Pose2, f64) {
+pub(crate) fn fit_frame(
+    estimate: &[Pose2],
+    reference: &[Pose2],
+    headings: ReferenceHeadings,
+    subset: Option<&[usize]>,
+) -> (Pose2, f64) {
     let all: Vec<usize>;
     let picked = match subset {
         Some(s) if s.len() >= 5 => s,
@@ -130,10 +179,9 @@ fn fit_frame(estimate: &[Pose2], reference: &[Pose2], subset: Option<&[usize]>) 
             &all
         }
     };
-    let point = |p: &Pose2| Point2::from(p.translation.vector);
-    let from: Vec<_> = picked.iter().map(|&i| point(&estimate[i])).collect();
-    let to: Vec<_> = picked.iter().map(|&i| point(&reference[i])).collect();
-    fit_rigid(&from, &to).unwrap_or((Pose2::identity(), 0.0))
+    let from: Vec<Pose2> = picked.iter().map(|&i| estimate[i]).collect();
+    let to: Vec<Pose2> = picked.iter().map(|&i| reference[i]).collect();
+    fit_poses(&from, &to, headings.scale_m()).unwrap_or((Pose2::identity(), 0.0))
 }
 
 /// The cuts of a log of `n` scans: 3 or 4 contiguous pieces of 25–45 % of the scans each,
@@ -197,7 +245,12 @@ pub fn pieces_of(
         }
         let trajectory: Vec<Pose2> = slam.trajectory().iter().map(|p| p.pose).collect();
         let piece_reference = reference[s..e].to_vec();
-        let (frame_in_log, fit_residual_m) = fit_frame(&trajectory, &piece_reference, None);
+        let (frame_in_log, fit_residual_m) = fit_frame(
+            &trajectory,
+            &piece_reference,
+            ReferenceHeadings::Estimated,
+            None,
+        );
         PieceMap {
             building: building.to_string(),
             index,
@@ -307,6 +360,7 @@ fn errors(found: &Pose2, truth: &Pose2, b_centre: &Point2<f64>) -> (f64, f64) {
 pub fn same_building_cases(
     pieces: &[PieceMap],
     offset: usize,
+    headings: ReferenceHeadings,
     options: &AlignOptions,
 ) -> Vec<RealCase> {
     let mut out = Vec::new();
@@ -315,8 +369,8 @@ pub fn same_building_cases(
             let (pa, pb) = (&pieces[i], &pieces[j]);
             let near_a = scans_near(pa, pb, SHARED_REACH_M);
             let near_b = scans_near(pb, pa, SHARED_REACH_M);
-            let (fa, ra) = fit_frame(&pa.trajectory, &pa.reference, Some(&near_a));
-            let (fb, rb) = fit_frame(&pb.trajectory, &pb.reference, Some(&near_b));
+            let (fa, ra) = fit_frame(&pa.trajectory, &pa.reference, headings, Some(&near_a));
+            let (fb, rb) = fit_frame(&pb.trajectory, &pb.reference, headings, Some(&near_b));
             let fitted = fa.inverse() * fb;
             let centre = known_centroid(&pb.map);
             // The fit refined on the maps' walls: searched around (±1 m, ±5°) and refined as the
@@ -509,7 +563,7 @@ pub fn building_of(log: &Path) -> String {
 }
 
 /// The 64-bit FNV-1a hash of `text`: a seed that stays the same across runs and platforms.
-fn fnv1a(text: &str) -> u64 {
+pub(crate) fn fnv1a(text: &str) -> u64 {
     text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
         (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
     })
@@ -532,13 +586,34 @@ pub fn build(
             ChaCha8Rng::seed_from_u64(options.seed.wrapping_mul(1_000_003) ^ fnv1a(&building));
         let mine = pieces_of(&building, &recording, options, &mut rng);
         let offset = pieces.len();
-        cases.extend(same_building_cases(&mine, offset, &options.align));
+        cases.extend(same_building_cases(
+            &mine,
+            offset,
+            ReferenceHeadings::Estimated,
+            &options.align,
+        ));
         ranges.push(offset..offset + mine.len());
         pieces.extend(mine);
     }
-    let mut rng = ChaCha8Rng::seed_from_u64(options.seed ^ 0x0d1f_f3e7);
+    cases.extend(different_building_cases(
+        &ranges,
+        options.different_per_log,
+        options.seed,
+    ));
+    Ok((pieces, cases))
+}
+
+/// `per_building` pairs of a map of each building (`ranges`: each building's maps in the piece
+/// list) and a map of another, drawn with `seed`.
+pub fn different_building_cases(
+    ranges: &[std::ops::Range<usize>],
+    per_building: usize,
+    seed: u64,
+) -> Vec<RealCase> {
+    let mut cases = Vec::new();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0d1f_f3e7);
     for (k, own) in ranges.iter().enumerate() {
-        for n in 0..options.different_per_log {
+        for n in 0..per_building {
             let other = &ranges[(k + 1 + n % (ranges.len().max(2) - 1)) % ranges.len()];
             if other == own {
                 continue;
@@ -554,7 +629,7 @@ pub fn build(
             });
         }
     }
-    Ok((pieces, cases))
+    cases
 }
 
 /// Counts of one group of cases (a band or a building), broken cases apart.
@@ -713,6 +788,53 @@ mod tests {
             // Uniform on ±0.1 per axis: RMS distance √(2 · 0.01 / 3) ≈ 0.082.
             assert!((0.06..0.1).contains(&residual), "{residual}");
         }
+    }
+
+    #[test]
+    fn headings_pin_down_the_rotation_of_a_short_straight_fit() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let (mut worst_points, mut worst_poses) = (0.0f64, 0.0f64);
+        for _ in 0..20 {
+            let truth = pose(
+                rng.random_range(-20.0..20.0),
+                rng.random_range(-20.0..20.0),
+                rng.random_range(-3.1..3.1),
+            );
+            // Two metres of corridor, driven straight: positions alone leave the rotation to
+            // the noise across the corridor.
+            let from: Vec<Pose2> = (0..20)
+                .map(|k| pose(0.1 * k as f64, 0.0, rng.random_range(-0.01..0.01)))
+                .collect();
+            let to: Vec<Pose2> = from
+                .iter()
+                .map(|p| {
+                    truth
+                        * p
+                        * pose(
+                            rng.random_range(-0.03..0.03),
+                            rng.random_range(-0.03..0.03),
+                            rng.random_range(-0.005..0.005),
+                        )
+                })
+                .collect();
+            let centre = Point2::new(1.0, 5.0);
+            let points = |ps: &[Pose2]| -> Vec<Point2<f64>> {
+                ps.iter()
+                    .map(|p| Point2::from(p.translation.vector))
+                    .collect()
+            };
+            let (by_points, _) = fit_rigid(&points(&from), &points(&to)).unwrap();
+            let (by_poses, residual) =
+                fit_poses(&from, &to, ReferenceHeadings::Exact.scale_m()).unwrap();
+            worst_points = worst_points.max(errors(&by_points, &truth, &centre).0);
+            worst_poses = worst_poses.max(errors(&by_poses, &truth, &centre).0);
+            assert!(residual < 0.06, "{residual}");
+        }
+        assert!(worst_poses < 0.5, "with headings: up to {worst_poses:.2}°");
+        assert!(
+            worst_points > 2.0 * worst_poses,
+            "positions alone: up to {worst_points:.2}°, with headings {worst_poses:.2}°"
+        );
     }
 
     #[test]

@@ -1,3 +1,5 @@
-//! Benchmarks that drive several layers at once (SLAM, then the merge engine), above them all.
+//! Benchmarks that drive several layers at once (the simulator or a log, SLAM, then the merge
+//! engine), above them all.
 
+pub mod floorplan_tours;
 pub mod log_pieces;

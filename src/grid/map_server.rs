@@ -13,6 +13,10 @@ use crate::io::atomic::write_file_atomically;
 use std::path::{Path, PathBuf};
 use yaml_rust2::{Yaml, YamlLoader};
 
+/// The most cells a map may have unless a command is told otherwise (`--max-cells`): 25 million,
+/// a 100 m square at 0.02 m (250 m at 0.05 m).
+pub const DEFAULT_MAX_CELLS: usize = 25_000_000;
+
 /// How image pixels map to cell values.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum MapMode {
@@ -109,14 +113,21 @@ impl MapServerMap {
         Self::trinary(*grid.geometry(), cells)
     }
 
-    /// Reads `yaml` and the image it names.
+    /// Reads `yaml` and the image it names, up to [`DEFAULT_MAX_CELLS`].
     pub fn load(yaml: &Path) -> Result<Self> {
-        Self::load_within(yaml, usize::MAX)
+        Self::load_within(yaml, DEFAULT_MAX_CELLS)
     }
 
     /// [`Self::load`], refusing an image of more than `max_cells` pixels from its header, before
-    /// it is decoded (a 20000 × 20000 PNG of a few megabytes decodes into gigabytes).
+    /// it is decoded (a 20000 × 20000 PNG of a few megabytes decodes into gigabytes), and once
+    /// more after decoding, for a header the size check could not read.
     pub fn load_within(yaml: &Path, max_cells: usize) -> Result<Self> {
+        let over = |w: usize, h: usize| {
+            Error::bad_input(
+                yaml,
+                format!("{w} × {h} cells is over the limit of {max_cells} (--max-cells)"),
+            )
+        };
         let text = std::fs::read_to_string(yaml)
             .map_err(|e| Error::bad_input(yaml, format!("cannot read map metadata: {e}")))?;
         let meta = parse_yaml(yaml, &text)?;
@@ -128,12 +139,12 @@ impl MapServerMap {
             .and_then(|r| r.into_dimensions().map_err(std::io::Error::other))
             && (w as usize).saturating_mul(h as usize) > max_cells
         {
-            return Err(Error::bad_input(
-                yaml,
-                format!("{w} × {h} cells is over the limit of {max_cells} (--max-cells)"),
-            ));
+            return Err(over(w as usize, h as usize));
         }
         let pixels = decode_gray_image(&image_path, &bytes)?;
+        if pixels.width.saturating_mul(pixels.height) > max_cells {
+            return Err(over(pixels.width, pixels.height));
+        }
         let geometry = GridGeometry::from_origin_xy_yaw(
             meta.resolution,
             meta.origin,
@@ -646,7 +657,9 @@ mod tests {
                 "{err}"
             );
             // Without a limit the header passes, and decoding finds no pixels.
-            let err = MapServerMap::load(&yaml).unwrap_err().to_string();
+            let err = MapServerMap::load_within(&yaml, usize::MAX)
+                .unwrap_err()
+                .to_string();
             assert!(err.contains("not a readable"), "{err}");
         }
     }

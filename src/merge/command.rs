@@ -36,8 +36,7 @@ pub struct MergeOptions {
 /// Largest merged map (cells): 400 MB of log-odds.
 pub const MAX_OUTPUT_CELLS: usize = 100_000_000;
 
-/// Default size limit of an input (cells): a 100 × 100 m map at 0.02 m.
-pub const DEFAULT_MAX_CELLS: usize = 25_000_000;
+pub use crate::grid::map_server::DEFAULT_MAX_CELLS;
 
 /// One input's line of the report.
 #[derive(Debug, Clone, Serialize)]
@@ -160,17 +159,6 @@ pub fn parse_hint(text: &str) -> Result<(usize, usize, Pose2)> {
 pub fn load_input(path: &Path, max_cells: usize) -> Result<OccupancyGrid> {
     let map = MapServerMap::load_within(path, max_cells)?;
     let g = map.geometry;
-    // Checked again once decoded: for a header the size check could not read.
-    if g.len() > max_cells {
-        return Err(Error::bad_input(
-            path,
-            format!(
-                "{} × {} cells is over the limit of {max_cells} (--max-cells)",
-                g.width(),
-                g.height()
-            ),
-        ));
-    }
     if g.width() < 8 || g.height() < 8 {
         return Err(Error::bad_input(
             path,

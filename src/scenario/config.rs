@@ -52,8 +52,8 @@ impl Default for DriveLimits {
 pub struct LidarSpec {
     /// Number of beams per scan.
     pub beams: usize,
-    /// Field of view (degrees in the file, radians once loaded), centred on the heading.
-    #[serde(rename = "fov_deg")]
+    /// Field of view (radians; `fov_deg`, in degrees, in the file), centred on the heading.
+    #[serde(rename = "fov_deg", default = "sick_fov_deg")]
     pub fov: f64,
     /// Largest measurable range (m); beyond it a beam reports no return.
     pub max_range: f64,
@@ -63,13 +63,26 @@ pub struct LidarSpec {
     pub rate_hz: f64,
 }
 
+/// The file's default field of view (degrees): the `sicklaser`'s.
+fn sick_fov_deg() -> f64 {
+    180.0
+}
+
+/// The laser of a robot without a `lidar` table, as the file would give it (degrees).
+fn file_lidar() -> LidarSpec {
+    LidarSpec {
+        fov: sick_fov_deg(),
+        ..LidarSpec::default()
+    }
+}
+
 impl Default for LidarSpec {
     /// Stage's `sicklaser` (the laser of the seed's simulated Pioneers): 180 beams over 180°,
     /// 8 m, 10 Hz; with 1 cm range noise.
     fn default() -> Self {
         Self {
             beams: 180,
-            fov: 180.0,
+            fov: std::f64::consts::PI,
             max_range: 8.0,
             noise_sigma: 0.01,
             rate_hz: 10.0,
@@ -272,7 +285,7 @@ struct RobotFile {
     radius: f64,
     #[serde(default)]
     limits: DriveLimits,
-    #[serde(default)]
+    #[serde(default = "file_lidar")]
     lidar: LidarSpec,
     #[serde(default)]
     odometry: OdometryNoise,
@@ -618,7 +631,11 @@ script = [ { v = 0.5, duration = 2.0 }, { goto = [2.0, 2.0] } ]
         assert_eq!(s.world.image, Path::new("dir/w.png"));
         let r = &s.robots[0];
         assert!((r.start.rotation.angle() - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        // A robot made in code with the defaults has the laser a file without a `lidar` table
+        // gets (the file gives degrees, the loaded spec radians).
+        assert_eq!(r.lidar, LidarSpec::default());
         assert_eq!(r.lidar.beams, 180);
+        assert!((r.lidar.fov - std::f64::consts::PI).abs() < 1e-12);
         assert_eq!(r.script.len(), 2);
         assert!(matches!(r.script[1], ScriptStep::Goto { tolerance, .. } if tolerance == 0.05));
     }

@@ -50,16 +50,18 @@ pub fn parse_pose(text: &str) -> Result<Pose2> {
     }
 }
 
-/// Scores `map` against `truth`, writes the requested outputs, returns the report.
+/// Scores `map` against `truth` (each refused over `max_cells`), writes the requested outputs,
+/// returns the report.
 pub fn score_files(
     map_path: &Path,
     truth_path: &Path,
     placement: Placement,
+    max_cells: usize,
     json: Option<&PathBuf>,
     picture: Option<&PathBuf>,
 ) -> Result<ScoreReport> {
-    let map = MapServerMap::load(map_path)?.to_occupancy();
-    let truth = MapServerMap::load(truth_path)?.to_occupancy();
+    let map = MapServerMap::load_within(map_path, max_cells)?.to_occupancy();
+    let truth = MapServerMap::load_within(truth_path, max_cells)?.to_occupancy();
     let map_in_truth = match placement {
         Placement::Pose(p) => p,
         Placement::Align => {

@@ -90,6 +90,17 @@ impl World {
             && center.y + radius <= o.y + h
     }
 
+    /// The world with its outermost ring of cells made walls, as Stage's `boundary 1` bounds a
+    /// floorplan (many floorplans draw no outer wall: their edge is the image's).
+    pub fn with_boundary(mut self) -> Self {
+        let (w, h) = (self.geometry.width(), self.geometry.height());
+        for (i, wall) in self.walls.iter_mut().enumerate() {
+            let (col, row) = (i % w, i / w);
+            *wall |= col == 0 || row == 0 || col + 1 == w || row + 1 == h;
+        }
+        self
+    }
+
     /// True when the disc of `radius` around `center` overlaps a wall cell.
     pub fn disc_hits_wall(&self, center: &Point2<f64>, radius: f64) -> bool {
         let res = self.geometry.resolution();
@@ -153,6 +164,17 @@ mod tests {
         assert!(w.disc_hits_wall(&Point2::new(0.29, 1.0), 0.2));
         assert!(w.contains_disc(&Point2::new(1.0, 1.0), 0.5));
         assert!(!w.contains_disc(&Point2::new(1.9, 1.0), 0.2));
+    }
+
+    #[test]
+    fn a_boundary_walls_the_edge_of_an_open_floorplan() {
+        let g = GridGeometry::new(0.1, pose(0.0, 0.0, 0.0), 6, 4).unwrap();
+        let mut walls = vec![false; 24];
+        walls[g.index(3, 2)] = true;
+        let bounded = World::from_walls(g, walls).with_boundary();
+        assert_eq!(bounded.walls().iter().filter(|&&w| w).count(), 16 + 1);
+        assert!(bounded.is_wall(0, 3) && bounded.is_wall(5, 0) && bounded.is_wall(3, 2));
+        assert!(!bounded.is_wall(1, 1) && !bounded.is_wall(4, 2));
     }
 
     #[test]
