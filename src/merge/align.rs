@@ -130,6 +130,9 @@ pub struct Hypothesis {
     pub regional: bool,
     /// Mean likelihood-field value of B's walls on A's finest field (what refinement maximised).
     pub fit: f64,
+    /// What the search that proposed it scored its start: the mean coarse-field value of B's
+    /// sampled walls (0 for a transform refined from elsewhere).
+    pub search_fit: f64,
 }
 
 impl Hypothesis {
@@ -403,8 +406,11 @@ fn align_searching(
         };
     };
     let mut hypotheses: Vec<Hypothesis> = Vec::new();
-    for start in pair.candidates(hint) {
-        let h = pair.refine(&start);
+    for (start, search_fit) in pair.candidates(hint) {
+        let h = Hypothesis {
+            search_fit,
+            ..pair.refine(&start)
+        };
         // Two refinements of one basin: the verification figures cannot tell a degree apart, the
         // fit on the finest field can.
         let duplicate = hypotheses.iter_mut().find(|o| {
@@ -423,7 +429,10 @@ fn align_searching(
         let best = &mut alignment.hypotheses[0];
         let polished = pair.polish(best);
         if polished.judged(alignment.rigid).0 && polished.fit > best.fit {
-            *best = polished;
+            *best = Hypothesis {
+                search_fit: best.search_fit,
+                ..polished
+            };
         }
     }
     alignment
@@ -643,7 +652,7 @@ impl<'a> Pair<'a> {
     /// the best near `hint`; all ranked by their two-way evidence on the coarse grids, those that
     /// overlap too little last. The coarse field only sees B's walls; an alias that puts A's walls
     /// in B's open space scores as well there.
-    fn candidates(&self, hint: Option<Pose2>) -> Vec<Pose2> {
+    fn candidates(&self, hint: Option<Pose2>) -> Vec<(Pose2, f64)> {
         let global = matcher(self.reach, BIN / 2.0);
         let separation = (1.0 / self.grids.coarse).ceil() as i32;
         let rotations = hint
@@ -673,21 +682,22 @@ impl<'a> Pair<'a> {
         // A hit whose maps barely overlap cannot pass however well its walls match (a room
         // turned out of the other map's view, its one wall on the other's): such hits go last,
         // or their slides along the wall fill every place.
-        let mut ranked: Vec<(bool, f64, Pose2)> = hits
+        let mut ranked: Vec<(bool, f64, Pose2, f64)> = hits
             .into_iter()
             .map(|hit| {
                 let e = self
                     .coarse_verifier
                     .evidence(&(hit.pose * self.from_centre));
                 let overlaps = e.overlap_m2() >= self.options.min_overlap_m2;
-                (overlaps, e.net_wall_m(), hit.pose)
+                (overlaps, e.net_wall_m(), hit.pose, hit.score)
             })
             .collect();
         ranked.sort_by(|x, y| y.0.cmp(&x.0).then(y.1.total_cmp(&x.1)));
+        keep_best_fit(&mut ranked, self.options.refined);
         ranked
             .into_iter()
             .take(self.options.refined)
-            .map(|(_, _, p)| p)
+            .map(|(_, _, p, fit)| (p, fit))
             .collect()
     }
 
@@ -771,6 +781,27 @@ impl<'a> Pair<'a> {
     }
 }
 
+/// Gives the overlapping hit that the coarse field scored best (`.3`) the last of the first
+/// `keep` places of `ranked` (hits ranked by whether they overlap, `.0`, then by their rigid
+/// coarse evidence), unless it already holds one. The rigid evidence charges a drifted map's
+/// right transform ten times over for each wall a cell or two off, while slides of long
+/// straight walls that barely overlap are charged nothing: one kind of evidence must not swamp
+/// the other.
+fn keep_best_fit<T>(ranked: &mut [(bool, f64, T, f64)], keep: usize) {
+    let best_fit = ranked
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| r.0)
+        .max_by(|x, y| x.1.3.total_cmp(&y.1.3))
+        .map(|(i, _)| i);
+    if let Some(i) = best_fit
+        && i >= keep
+        && keep > 0
+    {
+        ranked.swap(keep - 1, i);
+    }
+}
+
 /// The verification figures of the evidence for `transform`.
 fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hypothesis {
     let rigid = verifier.evidence(transform);
@@ -840,12 +871,40 @@ fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hyp
         disputed_share: tolerant.map_or(0.0, |t| t.disputed_share()),
         regional,
         fit: 0.0,
+        search_fit: 0.0,
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_hit_the_coarse_field_liked_best_is_refined_whatever_its_rigid_evidence() {
+        // (overlaps, rigid net wall, name, coarse-field fit), ranked as `candidates` ranks them.
+        let ranked = || {
+            vec![
+                (true, 21.0, "slide 1", 0.2),
+                (true, 20.0, "slide 2", 0.2),
+                (true, 19.0, "slide 3", 0.1),
+                (true, -20.0, "drifted right transform", 0.6),
+                (false, 30.0, "no overlap", 0.9),
+            ]
+        };
+        let names = |r: &[(bool, f64, &'static str, f64)], keep: usize| -> Vec<&'static str> {
+            r.iter().take(keep).map(|h| h.2).collect()
+        };
+        let mut r = ranked();
+        keep_best_fit(&mut r, 2);
+        assert_eq!(names(&r, 2), ["slide 1", "drifted right transform"]);
+        // Already kept: nothing moves; a hit that does not overlap never takes a place.
+        let mut r = ranked();
+        keep_best_fit(&mut r, 4);
+        assert_eq!(names(&r, 5), names(&ranked(), 5));
+        let mut r: Vec<_> = ranked().into_iter().filter(|h| !h.0 || h.3 < 0.5).collect();
+        keep_best_fit(&mut r, 2);
+        assert_eq!(names(&r, 2), ["slide 1", "slide 2"]);
+    }
     use rand::{RngExt, SeedableRng};
 
     #[test]
