@@ -89,6 +89,12 @@ pub enum Command {
         /// (the SLAM before it closed loops, for comparison).
         #[arg(long)]
         no_loop_closure: bool,
+        /// Refuse a log that holds more than this many bytes (after unzipping a .gz).
+        #[arg(long, default_value_t = mrmap::io::limits::ReadLimits::default().max_bytes)]
+        max_log_bytes: u64,
+        /// Refuse a log with a line longer than this many bytes.
+        #[arg(long, default_value_t = mrmap::io::limits::ReadLimits::default().max_line_bytes)]
+        max_line_bytes: usize,
     },
     /// Score a map (map_server YAML) against a ground truth.
     Score {

@@ -100,6 +100,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             robot,
             max_range,
             no_loop_closure,
+            max_log_bytes,
+            max_line_bytes,
         }) => {
             if !(resolution.is_finite() && resolution >= 0.001) {
                 return Err(mrmap::Error::bad_input(
@@ -132,6 +134,10 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                     ..SlamOptions::for_logs()
                 },
                 max_range,
+                limits: mrmap::io::limits::ReadLimits {
+                    max_bytes: max_log_bytes,
+                    max_line_bytes,
+                },
             };
             print_slam(&replay(&log, &opts)?, &opts.out);
             Ok(ExitCode::SUCCESS)

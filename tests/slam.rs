@@ -80,6 +80,7 @@ fn intel_log_with_perturbed_odometry_beats_gmappings_relative_error() {
             seed,
             slam: SlamOptions::for_logs(),
             max_range: None,
+            limits: Default::default(),
         };
         let r = replay(&log, &opts).unwrap();
         let rpe = r.rpe_1m.unwrap();
@@ -121,6 +122,7 @@ fn loop_closure_bounds_the_drift_on_intel_where_the_front_end_alone_breaks() {
                 seed,
                 slam,
                 max_range: None,
+                limits: Default::default(),
             };
             replay(&log, &opts).unwrap()
         };
@@ -232,6 +234,41 @@ fn bad_logs_get_a_clear_error_and_exit_code_2() {
     let r = env.run(&["slam", "missing.log"]);
     assert_eq!(r.code, 2);
     assert!(r.stderr.contains("missing.log"));
+    // What a log may cost: a gzip file of 30 kB that unpacks to 32 MB of laser lines, and a line
+    // without end, are refused at their limits, with the file and line named.
+    let mut packed = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
+    for k in 0..1_000_000 {
+        use std::io::Write;
+        writeln!(packed, "FLASER 3 1 2 3 0 0 0 0 0 0 {k} h {k}").unwrap();
+    }
+    std::fs::write(env.path().join("bomb.log.gz"), packed.finish().unwrap()).unwrap();
+    let r = env.run(&[
+        "slam",
+        "bomb.log.gz",
+        "--out",
+        "o",
+        "--max-log-bytes",
+        "1000000",
+    ]);
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    assert!(
+        r.stderr.contains("bomb.log.gz") && r.stderr.contains("more than 1000000 bytes"),
+        "{}",
+        r.stderr
+    );
+    env.write(
+        "long.log",
+        format!("{good}FLASER 3 {}\n", "1 ".repeat(5000)),
+    );
+    let r = env.run(&["slam", "long.log", "--out", "o", "--max-line-bytes", "4096"]);
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    assert!(
+        r.stderr
+            .contains("long.log: line 2: longer than the limit of 4096 bytes"),
+        "{}",
+        r.stderr
+    );
+    assert!(!env.path().join("o").exists(), "output written");
     env.write("ok.log", good);
     for flag in [
         ["--odom-noise", "1,2"],

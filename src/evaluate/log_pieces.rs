@@ -579,7 +579,7 @@ pub fn build(
     let mut cases = Vec::new();
     let mut ranges = Vec::new();
     for log in logs {
-        let recording = read_recording(log, None, None)?;
+        let recording = read_recording(log, None, None, Default::default())?;
         let building = building_of(log);
         // Seeded by the building's name: another log in the folder changes no log's pieces.
         let mut rng =

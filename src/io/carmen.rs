@@ -8,6 +8,7 @@
 //!   turn_axis ipc_timestamp host logger_timestamp`.
 //! - `ODOM x y θ tv rv accel ipc_timestamp host logger_timestamp`.
 
+use super::limits::{Capped, ReadLimits, lines_within};
 use crate::error::{Error, Result};
 use crate::pose::{Pose2, pose};
 use std::io::{BufRead, Read};
@@ -44,8 +45,15 @@ pub struct CarmenLog {
     pub odometry_lines: usize,
 }
 
-/// Opens `path`, unzipping it when it starts with the gzip magic number.
+/// Opens `path`, unzipping it when it starts with the gzip magic number, within the default
+/// [`ReadLimits`].
 pub fn open_maybe_gzip(path: &Path) -> Result<Box<dyn BufRead>> {
+    open_maybe_gzip_within(path, ReadLimits::default().max_bytes)
+}
+
+/// [`open_maybe_gzip`], failing at a read once more than `max_bytes` have come out (of the file,
+/// or of the decompressor: a small gzip file can expand without end).
+pub fn open_maybe_gzip_within(path: &Path, max_bytes: u64) -> Result<Box<dyn BufRead>> {
     let mut file = std::fs::File::open(path)
         .map_err(|e| Error::bad_input(path, format!("cannot read: {e}")))?;
     let mut magic = [0u8; 2];
@@ -55,22 +63,28 @@ pub fn open_maybe_gzip(path: &Path) -> Result<Box<dyn BufRead>> {
     let file = std::fs::File::open(path)
         .map_err(|e| Error::bad_input(path, format!("cannot read: {e}")))?;
     Ok(if n == 2 && magic == [0x1f, 0x8b] {
-        Box::new(std::io::BufReader::new(flate2::read::MultiGzDecoder::new(
-            file,
+        Box::new(std::io::BufReader::new(Capped::new(
+            flate2::read::MultiGzDecoder::new(file),
+            max_bytes,
         )))
     } else {
-        Box::new(std::io::BufReader::new(file))
+        Box::new(std::io::BufReader::new(Capped::new(file, max_bytes)))
     })
 }
 
 /// Parses a CARMEN log from `input`; `path` names it in errors, which give the line number.
 pub fn parse(path: &Path, input: impl BufRead) -> Result<CarmenLog> {
+    parse_within(path, input, ReadLimits::default().max_line_bytes)
+}
+
+/// [`parse`], refusing a line longer than `max_line_bytes`.
+pub fn parse_within(path: &Path, input: impl BufRead, max_line_bytes: usize) -> Result<CarmenLog> {
     let mut log = CarmenLog::default();
     let mut last_time = f64::NEG_INFINITY;
-    for (k, line) in input.lines().enumerate() {
+    for (k, line) in lines_within(input, max_line_bytes).enumerate() {
         let n = k + 1;
         let bad = |m: String| Error::bad_input(path, format!("line {n}: {m}"));
-        let line = line.map_err(|e| bad(format!("cannot read (not a text log?): {e}")))?;
+        let line = line.map_err(|e| bad(format!("{e} (not a text log?)")))?;
         let f: Vec<&str> = line.split_whitespace().collect();
         let num = |i: usize, what: &str| -> Result<f64> {
             let s = f.get(i).ok_or_else(|| bad(format!("missing {what}")))?;

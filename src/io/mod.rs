@@ -2,5 +2,6 @@
 
 pub mod atomic;
 pub mod carmen;
+pub mod limits;
 pub mod scan_log;
 pub mod trajectory_csv;

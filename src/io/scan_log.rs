@@ -12,6 +12,7 @@
 //! in the robot's own odometry frame (metres, radians). `DETECT` lines follow their robot's `SCAN`,
 //! one per teammate its fiducial detector saw at that time (relative to the robot's heading).
 
+use super::limits::{Capped, ReadLimits, lines_within};
 use crate::error::{Error, Result};
 use crate::pose::{Pose2, pose, xy_theta};
 use crate::sim::ScanReading;
@@ -145,21 +146,30 @@ fn push_millimetres(line: &mut Vec<u8>, mm: u64) {
     }
 }
 
-/// Reads a scan log, with an error naming the line of any malformed record.
+/// Reads a scan log, with an error naming the line of any malformed record, within the default
+/// [`ReadLimits`].
 pub fn read(path: &Path) -> Result<ScanLog> {
     let file = std::fs::File::open(path)
         .map_err(|e| Error::bad_input(path, format!("cannot read scan log: {e}")))?;
-    parse(path, std::io::BufReader::new(file))
+    parse(
+        path,
+        std::io::BufReader::new(Capped::new(file, ReadLimits::default().max_bytes)),
+    )
 }
 
 /// Parses a scan log from `input`; `path` names it in errors.
 pub fn parse(path: &Path, input: impl BufRead) -> Result<ScanLog> {
+    parse_within(path, input, ReadLimits::default().max_line_bytes)
+}
+
+/// [`parse`], refusing a line longer than `max_line_bytes`.
+pub fn parse_within(path: &Path, input: impl BufRead, max_line_bytes: usize) -> Result<ScanLog> {
     let mut log = ScanLog::default();
     let mut last_time = f64::NEG_INFINITY;
-    for (k, line) in input.lines().enumerate() {
+    for (k, line) in lines_within(input, max_line_bytes).enumerate() {
         let n = k + 1;
         let bad = |m: String| Error::bad_input(path, format!("line {n}: {m}"));
-        let line = line.map_err(|e| bad(format!("cannot read: {e}")))?;
+        let line = line.map_err(|e| bad(e.to_string()))?;
         if k == 0 && line.trim() != HEADER {
             return Err(bad(format!("not an mrmap scan log (expected `{HEADER}`)")));
         }

@@ -11,6 +11,7 @@ use super::{BeamLayout, GridSlam, SlamOptions};
 use crate::error::{Error, Result};
 use crate::grid::{MapServerMap, OccupancyGrid};
 use crate::io::atomic::{StagedDir, write_json};
+use crate::io::limits::ReadLimits;
 use crate::io::{carmen, scan_log, trajectory_csv};
 use crate::pictures::{Picture, ROBOT_COLOURS, known_part, save_png};
 use crate::pose::Pose2;
@@ -40,6 +41,8 @@ pub struct ReplayOptions {
     /// Readings at or beyond this are no return (m); default the log's (mrmap, ROBOTLASER1) or
     /// 81.8 m (FLASER: the SICK LMS's 81.83 m means no return).
     pub max_range: Option<f64>,
+    /// What the log may cost to read (its bytes unpacked, each line's).
+    pub limits: ReadLimits,
 }
 
 /// A log in the form SLAM takes.
@@ -100,8 +103,9 @@ pub fn read_recording(
     path: &Path,
     robot: Option<&str>,
     max_range: Option<f64>,
+    limits: ReadLimits,
 ) -> Result<Recording> {
-    let mut input = carmen::open_maybe_gzip(path)?;
+    let mut input = carmen::open_maybe_gzip_within(path, limits.max_bytes)?;
     let is_mrmap = {
         let head = input
             .fill_buf()
@@ -109,7 +113,7 @@ pub fn read_recording(
         head.starts_with(scan_log::HEADER.as_bytes())
     };
     let rec = if is_mrmap {
-        let log = scan_log::parse(path, input)?;
+        let log = scan_log::parse_within(path, input, limits.max_line_bytes)?;
         let index = match robot {
             None => 0,
             Some(name) => log
@@ -155,7 +159,7 @@ pub fn read_recording(
                 "--robot: a CARMEN log holds one robot",
             ));
         }
-        let log = carmen::parse(path, input)?;
+        let log = carmen::parse_within(path, input, limits.max_line_bytes)?;
         let Some(first) = log.scans.first() else {
             return Err(Error::bad_input(
                 path,
@@ -247,7 +251,7 @@ fn slam_picture(
 /// Runs SLAM over `log` and writes `map.yaml` + image, `trajectory.csv` and `slam.json` and
 /// `slam.png` into `opts.out`.
 pub fn replay(log: &Path, opts: &ReplayOptions) -> Result<ReplayReport> {
-    let rec = read_recording(log, opts.robot.as_deref(), opts.max_range)?;
+    let rec = read_recording(log, opts.robot.as_deref(), opts.max_range, opts.limits)?;
     let reference: Vec<Pose2> = rec.scans.iter().map(|s| s.1).collect();
     let odometry = match &opts.odom_noise {
         Some(n) => perturb(&reference, n, opts.seed),
