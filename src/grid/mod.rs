@@ -9,4 +9,4 @@ pub mod resample;
 
 pub use geometry::GridGeometry;
 pub use map_server::{MapMode, MapServerMap};
-pub use occupancy::{CellState, OccupancyGrid, Thresholds};
+pub use occupancy::{CellState, FusionRule, OccupancyGrid, Thresholds};

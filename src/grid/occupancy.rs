@@ -2,6 +2,15 @@
 
 use super::GridGeometry;
 
+/// How overlapping cells of several maps combine into one (`merge::fuse` applies it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FusionRule {
+    /// occupancy_grid_utils / m-explore: occupied over free over unknown.
+    Max,
+    /// Bayesian: the inputs' log-odds add up (independent evidence).
+    LogOdds,
+}
+
 /// What a cell is believed to be.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum CellState {

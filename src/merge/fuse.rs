@@ -4,19 +4,11 @@
 //! Inputs are resampled by [`crate::grid::resample`]: no holes or seams at a finer resolution,
 //! no lost thin walls at a coarser one (a wall then widens by at most one output cell).
 
+pub use crate::grid::FusionRule;
 use crate::grid::resample::{PlacedGrid, max_rule};
 use crate::grid::{CellState, GridGeometry, OccupancyGrid, occupancy::CERTAIN_LOG_ODDS};
 use crate::pose::pose;
 use nalgebra::Point2;
-
-/// How overlapping cells combine.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum FusionRule {
-    /// occupancy_grid_utils / m-explore: occupied over free over unknown.
-    Max,
-    /// Bayesian: the inputs' log-odds add up (independent evidence).
-    LogOdds,
-}
 
 /// The geometry of `resolution` that covers every input, axis-aligned in the output frame.
 pub fn covering_geometry(inputs: &[PlacedGrid], resolution: f64) -> Option<GridGeometry> {

@@ -1,5 +1,6 @@
 //! The scenario file format and its validation.
 
+use super::checker::Checker;
 use super::exchange::{ExchangeFile, ExchangeSpec, FiducialFile, FiducialSpec};
 use crate::error::{Error, Result};
 use crate::pose::{Pose2, pose, position};
@@ -314,39 +315,6 @@ struct StepFile {
 /// Largest allowed simulated duration, so that a typo cannot start a run of years.
 const MAX_DURATION: f64 = 24.0 * 3600.0;
 
-pub(super) struct Checker<'a> {
-    path: &'a Path,
-}
-
-impl Checker<'_> {
-    pub(super) fn fail(&self, field: &str, message: impl std::fmt::Display) -> Error {
-        Error::bad_input(self.path, format!("{field}: {message}"))
-    }
-    pub(super) fn finite(&self, field: &str, v: f64) -> Result<f64> {
-        if v.is_finite() {
-            Ok(v)
-        } else {
-            Err(self.fail(field, format!("must be a finite number, found {v}")))
-        }
-    }
-    pub(super) fn positive(&self, field: &str, v: f64) -> Result<f64> {
-        self.finite(field, v)?;
-        if v > 0.0 {
-            Ok(v)
-        } else {
-            Err(self.fail(field, format!("must be positive, found {v}")))
-        }
-    }
-    pub(super) fn non_negative(&self, field: &str, v: f64) -> Result<f64> {
-        self.finite(field, v)?;
-        if v >= 0.0 {
-            Ok(v)
-        } else {
-            Err(self.fail(field, format!("must not be negative, found {v}")))
-        }
-    }
-}
-
 impl Scenario {
     /// Reads and validates a scenario file (the world image is not opened here).
     pub fn load(path: &Path) -> Result<Self> {
@@ -359,7 +327,7 @@ impl Scenario {
     pub fn parse(path: &Path, text: &str) -> Result<Self> {
         let file: ScenarioFile = toml::from_str(text)
             .map_err(|e| Error::bad_input(path, format!("invalid scenario: {e}")))?;
-        let c = Checker { path };
+        let c = Checker::new(path);
         c.positive("world.resolution", file.world.resolution)?;
         c.finite("world.origin[0]", file.world.origin[0])?;
         c.finite("world.origin[1]", file.world.origin[1])?;

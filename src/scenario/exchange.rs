@@ -1,9 +1,9 @@
 //! The `[exchange]` table (how robots share maps, over which links) and a robot's `fiducial`
 //! table (its teammate detector).
 
-use super::config::Checker;
+use super::checker::Checker;
 use crate::error::Result;
-use crate::merge::FusionRule;
+use crate::grid::FusionRule;
 use serde::Deserialize;
 
 /// How partial maps travel.

@@ -3,6 +3,7 @@
 //! makes no sense (NaN, infinity, non-positive rates, robots inside walls) with the field's name.
 
 pub mod builtin;
+mod checker;
 mod config;
 mod exchange;
 
