@@ -197,14 +197,19 @@ fn the_window_looks_as_it_did() {
     h.snapshot("viewer_classroom_three_32s");
 }
 
-#[test]
-fn without_a_display_it_says_so_in_one_line_and_exits_2() {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_mrmap"))
-        .args(["view", "classroom-three"])
+/// `mrmap ARGS` run where there is no display.
+fn without_display(args: &[&std::ffi::OsStr]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_mrmap"))
+        .args(args)
         .env_remove("DISPLAY")
         .env_remove("WAYLAND_DISPLAY")
         .output()
-        .unwrap();
+        .unwrap()
+}
+
+#[test]
+fn without_a_display_it_says_so_in_one_line_and_exits_2() {
+    let out = without_display(&["view".as_ref(), "classroom-three".as_ref()]);
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(err.lines().count(), 1, "{err}");
@@ -223,13 +228,15 @@ fn a_global_map_over_the_size_limit_is_refused_before_anything_opens() {
         "image: big.pgm\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
     )
     .unwrap();
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_mrmap"))
-        .args(["view", "classroom-three", "--max-cells", "1000", "--global"])
-        .arg(dir.path().join("big.yaml"))
-        .env_remove("DISPLAY")
-        .env_remove("WAYLAND_DISPLAY")
-        .output()
-        .unwrap();
+    let big = dir.path().join("big.yaml");
+    let out = without_display(&[
+        "view".as_ref(),
+        "classroom-three".as_ref(),
+        "--max-cells".as_ref(),
+        "1000".as_ref(),
+        "--global".as_ref(),
+        big.as_os_str(),
+    ]);
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
