@@ -262,7 +262,7 @@ impl TourPlanner {
     }
 
     /// A tour of about `length_m` metres, starting within 2 m of `near` when given (anywhere
-    /// otherwise), or `None` when the floorplan has no clear region.
+    /// otherwise), or `None` when the floorplan has no clear region with room for a leg.
     pub fn tour(
         &self,
         length_m: f64,
@@ -315,9 +315,11 @@ impl TourPlanner {
                 .sum::<f64>();
             cells.extend(leg);
         }
-        Some(Tour {
+        let waypoints = self.simplified(&cells);
+        // A region with no goal a leg away is too small to tour.
+        (!waypoints.is_empty()).then(|| Tour {
             start: pose(self.point(start).x, self.point(start).y, heading),
-            waypoints: self.simplified(&cells),
+            waypoints,
             length_m: length,
         })
     }
@@ -558,14 +560,24 @@ mod tests {
     #[test]
     fn unmapped_space_is_not_toured_and_a_floor_without_room_has_no_tour() {
         let (g, free) = two_rooms();
+        let no_tour = |free: &[bool]| {
+            TourPlanner::new(g, free)
+                .tour(10.0, None, &mut ChaCha8Rng::seed_from_u64(1))
+                .is_none()
+        };
+        // 0.4 m high: nowhere 0.45 m from its edges.
         let narrow: Vec<bool> = (0..g.len())
             .map(|i| free[i] && g.col_row(i).1 < 10)
             .collect();
-        let planner = TourPlanner::new(g, &narrow);
-        assert!(
-            planner
-                .tour(10.0, None, &mut ChaCha8Rng::seed_from_u64(1))
-                .is_none()
-        );
+        assert!(no_tour(&narrow));
+        // Clear, but 2 m across: no goal lies a leg (3 m) away.
+        let closet: Vec<bool> = (0..g.len())
+            .map(|i| {
+                let (c, r) = g.col_row(i);
+                (60..100).contains(&c) && (60..100).contains(&r)
+            })
+            .collect();
+        assert!(TourPlanner::new(g, &closet).region_area_m2() > 0.5);
+        assert!(no_tour(&closet));
     }
 }
