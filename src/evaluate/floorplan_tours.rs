@@ -11,7 +11,7 @@
 //! same way.
 
 use super::log_pieces::{
-    PieceMap, RealCase, ReferenceHeadings, different_building_cases, fit_frame, fnv1a,
+    PieceMap, RealCase, ReferenceHeadings, cases_of_buildings, fit_frame, fnv1a,
 };
 use crate::error::{Error, Result};
 use crate::grid::GridGeometry;
@@ -482,27 +482,17 @@ pub fn build(
     plans: &[Floorplan],
     options: &FloorplanBenchmarkOptions,
 ) -> Result<(Vec<PieceMap>, Vec<RealCase>)> {
-    let mut pieces: Vec<PieceMap> = Vec::new();
-    let mut cases = Vec::new();
-    let mut ranges = Vec::new();
-    for plan in plans {
-        let mine = maps_of(plan, options)?;
-        let offset = pieces.len();
-        cases.extend(super::log_pieces::same_building_cases(
-            &mine,
-            offset,
-            ReferenceHeadings::Exact,
-            &options.align,
-        ));
-        ranges.push(offset..offset + mine.len());
-        pieces.extend(mine);
-    }
-    cases.extend(different_building_cases(
-        &ranges,
+    let floorplans = plans
+        .iter()
+        .map(|plan| maps_of(plan, options))
+        .collect::<Result<Vec<_>>>()?;
+    Ok(cases_of_buildings(
+        floorplans,
+        ReferenceHeadings::Exact,
         options.different_per_plan,
         options.seed,
-    ));
-    Ok((pieces, cases))
+        &options.align,
+    ))
 }
 
 #[cfg(test)]

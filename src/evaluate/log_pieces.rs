@@ -575,37 +575,56 @@ pub fn build(
     logs: &[PathBuf],
     options: &LogBenchmarkOptions,
 ) -> Result<(Vec<PieceMap>, Vec<RealCase>)> {
+    let buildings = logs
+        .iter()
+        .map(|log| {
+            let recording = read_recording(log, None, None, Default::default())?;
+            let building = building_of(log);
+            // Seeded by the building's name: another log in the folder changes no log's pieces.
+            let mut rng =
+                ChaCha8Rng::seed_from_u64(options.seed.wrapping_mul(1_000_003) ^ fnv1a(&building));
+            Ok(pieces_of(&building, &recording, options, &mut rng))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(cases_of_buildings(
+        buildings,
+        ReferenceHeadings::Estimated,
+        options.different_per_log,
+        options.seed,
+        &options.align,
+    ))
+}
+
+/// The maps of every building (`buildings`, each one's maps) in one list, and the cases: every
+/// pair of each building's maps, truths fitted with `headings`, and `different_per_building`
+/// pairs of a map of each building and a map of another, drawn with `seed`.
+pub fn cases_of_buildings(
+    buildings: Vec<Vec<PieceMap>>,
+    headings: ReferenceHeadings,
+    different_per_building: usize,
+    seed: u64,
+    options: &AlignOptions,
+) -> (Vec<PieceMap>, Vec<RealCase>) {
     let mut pieces: Vec<PieceMap> = Vec::new();
     let mut cases = Vec::new();
     let mut ranges = Vec::new();
-    for log in logs {
-        let recording = read_recording(log, None, None, Default::default())?;
-        let building = building_of(log);
-        // Seeded by the building's name: another log in the folder changes no log's pieces.
-        let mut rng =
-            ChaCha8Rng::seed_from_u64(options.seed.wrapping_mul(1_000_003) ^ fnv1a(&building));
-        let mine = pieces_of(&building, &recording, options, &mut rng);
+    for mine in buildings {
         let offset = pieces.len();
-        cases.extend(same_building_cases(
-            &mine,
-            offset,
-            ReferenceHeadings::Estimated,
-            &options.align,
-        ));
+        cases.extend(same_building_cases(&mine, offset, headings, options));
         ranges.push(offset..offset + mine.len());
         pieces.extend(mine);
     }
     cases.extend(different_building_cases(
         &ranges,
-        options.different_per_log,
-        options.seed,
+        different_per_building,
+        seed,
     ));
-    Ok((pieces, cases))
+    (pieces, cases)
 }
 
 /// `per_building` pairs of a map of each building (`ranges`: each building's maps in the piece
 /// list) and a map of another, drawn with `seed`.
-pub fn different_building_cases(
+fn different_building_cases(
     ranges: &[std::ops::Range<usize>],
     per_building: usize,
     seed: u64,
