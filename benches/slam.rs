@@ -30,13 +30,8 @@ fn record(beams: usize, seconds: f64) -> Recording {
             scans.push((r.time, r.odometry, r.ranges));
         }
     }
-    let (first_bearing, increment) = scenario.robots[0].lidar.beam_angles();
     Recording {
-        layout: BeamLayout {
-            first_bearing,
-            increment,
-            max_range: scenario.robots[0].lidar.max_range,
-        },
+        layout: BeamLayout::of_lidar(&scenario.robots[0].lidar),
         scans,
     }
 }

@@ -17,7 +17,8 @@ pub struct Cli {
 pub enum Command {
     /// Run a scenario headless to its end and write its outputs.
     Run {
-        /// Scenario file (TOML), or the name of a built-in scenario (arena1-two, classroom-two, classroom-three).
+        /// Scenario file (TOML), a Stage worldfile (`.world`), or the name of a built-in scenario
+        /// (arena1-two, classroom-two, classroom-three, two-rooms).
         scenario: PathBuf,
         /// Output directory; replaced when the run succeeds.
         #[arg(long, default_value = "out")]
@@ -31,6 +32,21 @@ pub enum Command {
         /// No progress bar.
         #[arg(long, short)]
         quiet: bool,
+        /// For a Stage worldfile: a partial scenario TOML adding what worlds do not hold
+        /// (scripts, SLAM, exchange); default `X.toml` beside `X.world` if it exists.
+        #[arg(long = "with", value_name = "TOML")]
+        sidecar: Option<PathBuf>,
+    },
+    /// Write the scenario a Stage worldfile amounts to, to see and edit what was understood.
+    Convert {
+        /// The worldfile (`.world`).
+        world: PathBuf,
+        /// The scenario file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// A partial scenario TOML applied over the world (as `run --with`).
+        #[arg(long = "with", value_name = "TOML")]
+        sidecar: Option<PathBuf>,
     },
     /// Open a scenario in a window: watch the robots, drive one with the arrow keys or WASD,
     /// merge, save maps and screenshots (needs a build with `--features viewer` and a display).
@@ -62,6 +78,9 @@ pub enum Command {
         /// Refuse a `--global` map larger than this many cells.
         #[arg(long, default_value_t = mrmap::grid::map_server::DEFAULT_MAX_CELLS)]
         max_cells: usize,
+        /// For a Stage worldfile: a partial scenario TOML (as `run --with`).
+        #[arg(long = "with", value_name = "TOML")]
+        sidecar: Option<PathBuf>,
     },
     /// Grid SLAM on a recorded log (an mrmap scan log or a CARMEN log, plain or .gz).
     Slam {

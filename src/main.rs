@@ -63,8 +63,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             seed,
             duration,
             quiet,
+            sidecar,
         }) => {
-            let scenario = builtin::resolve(&scenario)?;
+            let scenario = resolve_telling(&scenario, sidecar.as_deref())?;
             let opts = RunOptions {
                 out,
                 seed,
@@ -84,11 +85,27 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             at,
             global,
             max_cells,
+            sidecar,
         }) => {
             let shot = screenshot.map(|path| (path, at));
-            let scenario = builtin::resolve(&scenario)?;
+            let scenario = resolve_telling(&scenario, sidecar.as_deref())?;
             let global = global.map(|path| (path, max_cells));
             view(scenario, out, seed, speed, play, shot, global)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Some(Command::Convert {
+            world,
+            out,
+            sidecar,
+        }) => {
+            let (_, lines) = builtin::resolve_with(&world, sidecar.as_deref())?;
+            for line in &lines {
+                eprintln!("{line}");
+            }
+            let text =
+                mrmap::scenario::stage_world::scenario_text(&world, sidecar.as_deref(), &out)?;
+            mrmap::io::atomic::write_file_atomically(&out, text.as_bytes())?;
+            println!("wrote {}", out.display());
             Ok(ExitCode::SUCCESS)
         }
         Some(Command::Slam {
@@ -268,6 +285,18 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// The scenario named on the command line, its warnings told on stderr.
+fn resolve_telling(
+    arg: &std::path::Path,
+    sidecar: Option<&std::path::Path>,
+) -> mrmap::Result<mrmap::scenario::Scenario> {
+    let (scenario, lines) = builtin::resolve_with(arg, sidecar)?;
+    for line in &lines {
+        eprintln!("{line}");
+    }
+    Ok(scenario)
 }
 
 fn print_score(r: &mrmap::score::command::ScoreReport) {

@@ -43,12 +43,7 @@ pub struct RobotAgent {
 impl RobotAgent {
     /// The software of robot `index` of the scenario.
     pub fn new(index: usize, spec: &RobotSpec) -> Self {
-        let (first_bearing, increment) = spec.lidar.beam_angles();
-        let layout = BeamLayout {
-            first_bearing,
-            increment,
-            max_range: spec.lidar.max_range,
-        };
+        let layout = BeamLayout::of_lidar(&spec.lidar);
         Self {
             index,
             name: spec.name.clone(),
@@ -143,7 +138,8 @@ pub fn teammate_beams(
         }
         let a = layout.first_bearing + i as f64 * layout.increment;
         let (s, c) = a.sin_cos();
-        let (x, y) = (f64::from(r) * c, f64::from(r) * s);
+        let end = layout.mount * nalgebra::Point2::new(f64::from(r) * c, f64::from(r) * s);
+        let (x, y) = (end.x, end.y);
         if bodies
             .iter()
             .any(|&(bx, by, reach)| (x - bx).hypot(y - by) <= reach)
@@ -162,11 +158,7 @@ mod tests {
     #[test]
     fn only_beams_ending_on_the_teammate_are_masked() {
         // Eight beams, 45° apart, starting straight ahead.
-        let layout = BeamLayout {
-            first_bearing: 0.0,
-            increment: std::f64::consts::FRAC_PI_4,
-            max_range: 10.0,
-        };
+        let layout = BeamLayout::centred(0.0, std::f64::consts::FRAC_PI_4, 10.0);
         // A teammate 2 m ahead (radius 0.2): beam 0 ends on its near side; beam 4 (behind) ends
         // on a wall 2 m away; beam 1 passes it by.
         let mut ranges = vec![3.0f32; 8];

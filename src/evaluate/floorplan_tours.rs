@@ -398,6 +398,8 @@ fn drive(
             image: plan.image.clone(),
             resolution: plan.resolution,
             origin: [0.0, 0.0],
+            stage_floorplan: None,
+            boxes: Vec::new(),
         },
         dt: 0.1,
         duration: None,
@@ -409,14 +411,9 @@ fn drive(
     };
     let end = scenario.script_end();
     let mut sim = Simulation::new(&scenario, world)?;
-    let (first_bearing, increment) = robot.lidar.beam_angles();
     let mut slam = GridSlam::new(
         SlamOptions::from_spec(&slam_spec),
-        BeamLayout {
-            first_bearing,
-            increment,
-            max_range: robot.lidar.max_range,
-        },
+        BeamLayout::of_lidar(&robot.lidar),
     );
     let (mut trajectory, mut reference) = (Vec::new(), Vec::new());
     while !sim.scripts_finished() && sim.time() < end {

@@ -134,12 +134,10 @@ impl MapServerMap {
         let image_path = yaml.parent().unwrap_or(Path::new(".")).join(&meta.image);
         let bytes = std::fs::read(&image_path)
             .map_err(|e| Error::bad_input(&image_path, format!("cannot read image: {e}")))?;
-        if let Ok((w, h)) = image::ImageReader::new(std::io::Cursor::new(&bytes))
-            .with_guessed_format()
-            .and_then(|r| r.into_dimensions().map_err(std::io::Error::other))
-            && (w as usize).saturating_mul(h as usize) > max_cells
+        if let Some((w, h)) = header_dimensions(&bytes)
+            && w.saturating_mul(h) > max_cells
         {
-            return Err(over(w as usize, h as usize));
+            return Err(over(w, h));
         }
         let pixels = decode_gray_image(&image_path, &bytes)?;
         if pixels.width.saturating_mul(pixels.height) > max_cells {
@@ -473,6 +471,39 @@ pub struct GrayImage {
     pub value: Vec<u8>,
     /// False where the alpha channel is below full.
     pub opaque: Vec<bool>,
+}
+
+/// Width and height from an image's header, without decoding it (`None` when the header does
+/// not say).
+fn header_dimensions(bytes: &[u8]) -> Option<(usize, usize)> {
+    let (w, h) = image::ImageReader::new(std::io::Cursor::new(bytes))
+        .with_guessed_format()
+        .ok()?
+        .into_dimensions()
+        .ok()?;
+    Some((w as usize, h as usize))
+}
+
+/// [`read_gray_image`], refusing an image of more than `max_cells` pixels before decoding it.
+pub fn read_gray_image_within(path: &Path, max_cells: usize) -> Result<GrayImage> {
+    let bytes = std::fs::read(path)
+        .map_err(|e| Error::bad_input(path, format!("cannot read image: {e}")))?;
+    let over = |w: usize, h: usize| {
+        Error::bad_input(
+            path,
+            format!("{w} × {h} pixels is over the limit of {max_cells}"),
+        )
+    };
+    if let Some((w, h)) = header_dimensions(&bytes)
+        && w.saturating_mul(h) > max_cells
+    {
+        return Err(over(w, h));
+    }
+    let image = decode_gray_image(path, &bytes)?;
+    if image.width.saturating_mul(image.height) > max_cells {
+        return Err(over(image.width, image.height));
+    }
+    Ok(image)
 }
 
 /// Reads a PGM (P2 or P5), PNG or other 8/16-bit image as map_server does.

@@ -3,11 +3,12 @@
 //!
 //! ```text
 //! # mrmap scan log 1
-//! LIDAR <robot> <beams> <first_bearing_rad> <increment_rad> <max_range_m>
+//! LIDAR <robot> <beams> <first_bearing_rad> <increment_rad> <max_range_m> [<mount_x_m> <mount_y_m> <mount_theta_rad>]
 //! SCAN <robot> <time_s> <odom_x> <odom_y> <odom_theta> <range_0> … <range_{beams-1}>
 //! DETECT <robot> <time_s> <teammate> <range_m> <bearing_rad> <heading_rad> <radius_m>
 //! ```
-//! `LIDAR` lines come first, one per robot. Bearings are relative to the robot's heading,
+//! `LIDAR` lines come first, one per robot; a laser mounted off the robot's centre adds its pose on
+//! the robot. Bearings are relative to the robot's heading,
 //! counter-clockwise; ranges are metres with millimetre precision, `-` for no return. Odometry is
 //! in the robot's own odometry frame (metres, radians). `DETECT` lines follow their robot's `SCAN`,
 //! one per teammate its fiducial detector saw at that time (relative to the robot's heading).
@@ -35,6 +36,8 @@ pub struct LogLidar {
     pub increment: f64,
     /// Largest range (m).
     pub max_range: f64,
+    /// The laser's pose on the robot: x, y (m), heading (rad).
+    pub mount: [f64; 3],
 }
 
 /// A scan as read back from a log.
@@ -84,11 +87,19 @@ pub struct ScanLog {
 pub fn write_header(out: &mut impl Write, lidars: &[LogLidar]) -> std::io::Result<()> {
     writeln!(out, "{HEADER}")?;
     for l in lidars {
-        writeln!(
+        write!(
             out,
             "LIDAR {} {} {:.9} {:.9} {:.4}",
             l.robot, l.beams, l.first_bearing, l.increment, l.max_range
         )?;
+        if l.mount != [0.0; 3] {
+            write!(
+                out,
+                " {:.6} {:.6} {:.9}",
+                l.mount[0], l.mount[1], l.mount[2]
+            )?;
+        }
+        writeln!(out)?;
     }
     Ok(())
 }
@@ -204,6 +215,19 @@ pub fn parse_within(path: &Path, input: impl BufRead, max_line_bytes: usize) -> 
                     first_bearing: number(3, "first bearing")?,
                     increment: number(4, "increment")?,
                     max_range: number(5, "max range")?,
+                    mount: match fields.len() {
+                        6 => [0.0; 3],
+                        9 => [
+                            number(6, "mount x")?,
+                            number(7, "mount y")?,
+                            number(8, "mount heading")?,
+                        ],
+                        n => {
+                            return Err(bad(format!(
+                                "a LIDAR line has 6 fields, or 9 with the mount; found {n}"
+                            )));
+                        }
+                    },
                 });
             }
             Some(&"SCAN") => {
@@ -293,14 +317,16 @@ mod tests {
     use super::*;
 
     fn sample() -> (Vec<LogLidar>, Vec<ScanReading>) {
-        let lidar = |name: &str| LogLidar {
+        let lidar = |name: &str, mount| LogLidar {
             robot: name.into(),
             beams: 3,
             first_bearing: -1.0,
             increment: 1.0,
             max_range: 8.0,
+            mount,
         };
-        let lidars = vec![lidar("r0"), lidar("r1")];
+        // r1's laser sits off its centre, which its LIDAR line carries.
+        let lidars = vec![lidar("r0", [0.0; 3]), lidar("r1", [0.05, -0.02, 0.1])];
         let scans = vec![
             ScanReading {
                 robot: 0,

@@ -220,23 +220,24 @@ pub fn merge_maps(
     rule: FusionRule,
     hints: &[(usize, usize, Pose2)],
 ) -> Result<MergeOutcome> {
-    let mut alignments = Vec::new();
-    for a in 0..maps.len() {
-        for b in a + 1..maps.len() {
-            let started = Instant::now();
-            let hint = hints.iter().find_map(|&(i, j, t)| {
-                if (i, j) == (a, b) {
-                    Some(t)
-                } else if (i, j) == (b, a) {
-                    Some(t.inverse())
-                } else {
-                    None
-                }
-            });
-            let al = align(&maps[a], &maps[b], options, hint);
-            alignments.push(((a, b), al, started.elapsed().as_secs_f64() * 1e3));
-        }
-    }
+    let pairs: Vec<(usize, usize)> = (0..maps.len())
+        .flat_map(|a| (a + 1..maps.len()).map(move |b| (a, b)))
+        .collect();
+    // Pairs align independently; the results come back in the pairs' order whatever the threads.
+    let alignments = crate::parallel::map(&pairs, |&(a, b)| {
+        let started = Instant::now();
+        let hint = hints.iter().find_map(|&(i, j, t)| {
+            if (i, j) == (a, b) {
+                Some(t)
+            } else if (i, j) == (b, a) {
+                Some(t.inverse())
+            } else {
+                None
+            }
+        });
+        let al = align(&maps[a], &maps[b], options, hint);
+        ((a, b), al, started.elapsed().as_secs_f64() * 1e3)
+    });
     let finest = finest_resolution(maps);
     let joined = join(
         maps.len(),

@@ -101,6 +101,7 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
                 first_bearing,
                 increment,
                 max_range: r.lidar.max_range,
+                mount: r.lidar.mount,
             }
         })
         .collect();

@@ -2,6 +2,9 @@
 
 use super::Scenario;
 use crate::error::{Error, Result};
+use crate::grid::map_server::DEFAULT_MAX_CELLS;
+use crate::pose::pose;
+use crate::world::floorplan::{BitmapPlacement, BoxObstacle};
 use crate::world::{World, designs};
 use std::path::{Path, PathBuf};
 
@@ -39,11 +42,36 @@ pub fn builtin(name: &str) -> Option<Result<Scenario>> {
 
 /// The scenario named on the command line: a file if one exists there, else a built-in scenario.
 pub fn resolve(arg: &Path) -> Result<Scenario> {
+    resolve_with(arg, None).map(|(s, _)| s)
+}
+
+/// [`resolve`], also reading Stage worldfiles (`.world`, with `sidecar` or the `.toml` beside
+/// it); returns the lines to tell the user (what a worldfile holds that mrmap cannot honour, and
+/// the defaults chosen where it says nothing).
+pub fn resolve_with(arg: &Path, sidecar: Option<&Path>) -> Result<(Scenario, Vec<String>)> {
+    let is_world = arg.extension().is_some_and(|e| e == "world");
+    if is_world {
+        let (scenario, conversion) = super::stage_world::load(arg, sidecar)?;
+        let mut lines: Vec<String> = conversion.warning(arg).into_iter().collect();
+        lines.extend(
+            conversion
+                .notes
+                .iter()
+                .map(|n| format!("note: {}: {n}", arg.display())),
+        );
+        return Ok((scenario, lines));
+    }
+    if let Some(extra) = sidecar {
+        return Err(Error::bad_input(
+            extra,
+            "a sidecar (--with) completes a Stage worldfile (.world); a scenario file holds everything itself",
+        ));
+    }
     if arg.exists() {
-        return Scenario::load(arg);
+        return Scenario::load(arg).map(|s| (s, Vec::new()));
     }
     match arg.to_str().and_then(builtin) {
-        Some(s) => s,
+        Some(s) => s.map(|s| (s, Vec::new())),
         None => Err(Error::bad_input(
             arg,
             format!(
@@ -70,5 +98,27 @@ pub fn load_world(scenario: &Scenario) -> Result<World> {
             )
         });
     }
-    World::load(&w.image, w.resolution, w.origin)
+    let deg = |p: [f64; 3]| pose(p[0], p[1], p[2].to_radians());
+    let boxes: Vec<BoxObstacle> = w
+        .boxes
+        .iter()
+        .map(|b| BoxObstacle {
+            size: b.size,
+            pose: deg(b.pose),
+        })
+        .collect();
+    match &w.stage_floorplan {
+        Some(fp) => World::from_stage_floorplan(
+            &w.image,
+            w.resolution,
+            &BitmapPlacement {
+                size: fp.size,
+                pose: deg(fp.pose),
+                boundary: fp.boundary,
+            },
+            &boxes,
+            DEFAULT_MAX_CELLS,
+        ),
+        None => Ok(World::load(&w.image, w.resolution, w.origin)?.with_boxes(&boxes)),
+    }
 }

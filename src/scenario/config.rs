@@ -19,6 +19,38 @@ pub struct WorldSpec {
     /// World-frame position (m) of the image's bottom-left corner.
     #[serde(default)]
     pub origin: [f64; 2],
+    /// Place the image as Stage places a floorplan instead (its dark pixels' bounding box scaled
+    /// to a size and centred on a pose); `resolution` is then the raster's cell, not the pixel.
+    #[serde(default)]
+    pub stage_floorplan: Option<StageFloorplanSpec>,
+    /// Static boxes (Stage's models that are not robots), drawn into the raster as walls.
+    #[serde(default)]
+    pub boxes: Vec<BoxSpec>,
+}
+
+/// How Stage places a floorplan bitmap: the `[world.stage_floorplan]` table.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct StageFloorplanSpec {
+    /// Metres the dark pixels' bounding box is scaled to, `[x, y]` (Stage's `size`).
+    pub size: [f64; 2],
+    /// Centre and heading of that box in the world, `[x, y, heading_deg]` (Stage's `pose`).
+    #[serde(default)]
+    pub pose: [f64; 3],
+    /// A wall along the box's edge (Stage's `boundary 1`).
+    #[serde(default)]
+    pub boundary: bool,
+}
+
+/// A static box obstacle: `{ size = [x, y], pose = [x, y, heading_deg] }`.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxSpec {
+    /// Its sides (m).
+    pub size: [f64; 2],
+    /// Its centre and heading (degrees).
+    #[serde(default)]
+    pub pose: [f64; 3],
 }
 
 /// Speed and acceleration limits of a differential-drive base.
@@ -62,6 +94,9 @@ pub struct LidarSpec {
     pub noise_sigma: f64,
     /// Scans per second.
     pub rate_hz: f64,
+    /// Where the laser sits on the robot, `[x, y, heading]` in the robot's frame (m, m, radians;
+    /// degrees in the file). Default at the robot's centre, looking ahead.
+    pub mount: [f64; 3],
 }
 
 /// The file's default field of view (degrees): the `sicklaser`'s.
@@ -87,11 +122,17 @@ impl Default for LidarSpec {
             max_range: 8.0,
             noise_sigma: 0.01,
             rate_hz: 10.0,
+            mount: [0.0; 3],
         }
     }
 }
 
 impl LidarSpec {
+    /// The laser's pose in the robot's frame.
+    pub fn mount_pose(&self) -> Pose2 {
+        pose(self.mount[0], self.mount[1], self.mount[2])
+    }
+
     /// Bearing of the first beam and the angle between beams (radians). A full circle has no
     /// duplicate beam at +π; a partial fan has beams at both of its edges.
     pub fn beam_angles(&self) -> (f64, f64) {
@@ -196,6 +237,12 @@ pub enum ScriptStep {
         tolerance: f64,
         /// Give up after this many seconds (an unreachable point must not stall the run).
         timeout: f64,
+    },
+    /// Wander as Stage's example controller does (`examples/ctrl/wander.cc`): cruise, and turn
+    /// away from what the laser sees ahead, for a duration (to the end of the run if infinite).
+    Wander {
+        /// Seconds.
+        duration: f64,
     },
 }
 
@@ -310,6 +357,7 @@ struct StepFile {
     goto: Option<[f64; 2]>,
     tolerance: Option<f64>,
     timeout: Option<f64>,
+    wander: Option<bool>,
 }
 
 /// Largest allowed simulated duration, so that a typo cannot start a run of years.
@@ -351,6 +399,26 @@ impl Scenario {
         let base = path.parent().unwrap_or(Path::new("."));
         let mut world = file.world;
         world.image = base.join(&world.image);
+        if let Some(fp) = &world.stage_floorplan {
+            if world.origin != [0.0, 0.0] {
+                return Err(c.fail(
+                    "world.origin",
+                    "a Stage floorplan is placed by `stage_floorplan.pose`, not by `origin`",
+                ));
+            }
+            c.positive("world.stage_floorplan.size[0]", fp.size[0])?;
+            c.positive("world.stage_floorplan.size[1]", fp.size[1])?;
+            for (k, v) in fp.pose.iter().enumerate() {
+                c.finite(&format!("world.stage_floorplan.pose[{k}]"), *v)?;
+            }
+        }
+        for (i, b) in world.boxes.iter().enumerate() {
+            c.positive(&format!("world.boxes[{i}].size[0]"), b.size[0])?;
+            c.positive(&format!("world.boxes[{i}].size[1]"), b.size[1])?;
+            for (k, v) in b.pose.iter().enumerate() {
+                c.finite(&format!("world.boxes[{i}].pose[{k}]"), *v)?;
+            }
+        }
         let mut robots = Vec::with_capacity(file.robots.len());
         for (i, r) in file.robots.into_iter().enumerate() {
             let robot = Self::robot(&c, i, r)?;
@@ -367,6 +435,18 @@ impl Scenario {
         }
         if robots.is_empty() {
             return Err(c.fail("robots", "a scenario needs at least one robot ([[robots]])"));
+        }
+        if duration.is_none()
+            && let Some(i) = robots.iter().position(|r| {
+                r.script
+                    .iter()
+                    .any(|s| matches!(s, ScriptStep::Wander { duration } if duration.is_infinite()))
+            })
+        {
+            return Err(c.fail(
+                &format!("robots[{i}].script"),
+                "a wander step without a duration needs the scenario's `duration`",
+            ));
         }
         for (i, r) in robots.iter().enumerate() {
             if let Some(j) = robots[..i].iter().position(|o| o.name == r.name) {
@@ -447,6 +527,10 @@ impl Scenario {
         c.positive(&f("lidar.max_range"), lidar.max_range)?;
         c.non_negative(&f("lidar.noise_sigma"), lidar.noise_sigma)?;
         c.positive(&f("lidar.rate_hz"), lidar.rate_hz)?;
+        for (k, v) in lidar.mount.iter().enumerate() {
+            c.finite(&f(&format!("lidar.mount[{k}]")), *v)?;
+        }
+        lidar.mount[2] = lidar.mount[2].to_radians();
         let o = r.odometry;
         for (name, a) in [
             ("alpha1", o.alpha1),
@@ -484,7 +568,26 @@ impl Scenario {
         for (k, s) in r.script.into_iter().enumerate() {
             let sf = |field: &str| f(&format!("script[{k}].{field}"));
             let step = match (s.goto, s.v, s.w, s.duration) {
-                (Some([gx, gy]), None, None, None) => {
+                _ if s.wander == Some(true) => {
+                    if s.goto.is_some()
+                        || s.v.is_some()
+                        || s.w.is_some()
+                        || s.tolerance.is_some()
+                        || s.timeout.is_some()
+                    {
+                        return Err(c.fail(
+                            &f(&format!("script[{k}]")),
+                            "a wander step is {wander = true, duration} (duration optional: to the end of the run)",
+                        ));
+                    }
+                    ScriptStep::Wander {
+                        duration: match s.duration {
+                            Some(d) => c.positive(&sf("duration"), d)?,
+                            None => f64::INFINITY,
+                        },
+                    }
+                }
+                (Some([gx, gy]), None, None, None) if s.wander.is_none() => {
                     let tolerance = c.positive(&sf("tolerance"), s.tolerance.unwrap_or(0.05))?;
                     let timeout = c.positive(&sf("timeout"), s.timeout.unwrap_or(120.0))?;
                     ScriptStep::Goto {
@@ -494,7 +597,9 @@ impl Scenario {
                         timeout,
                     }
                 }
-                (None, v, w, Some(d)) if s.tolerance.is_none() && s.timeout.is_none() => {
+                (None, v, w, Some(d))
+                    if s.tolerance.is_none() && s.timeout.is_none() && s.wander.is_none() =>
+                {
                     ScriptStep::Velocity {
                         v: c.finite(&sf("v"), v.unwrap_or(0.0))?,
                         w: c.finite(&sf("w"), w.unwrap_or(0.0))?,
@@ -504,7 +609,7 @@ impl Scenario {
                 _ => {
                     return Err(c.fail(
                         &f(&format!("script[{k}]")),
-                        "a step is either {v, w, duration} or {goto = [x, y], tolerance, timeout}",
+                        "a step is {v, w, duration}, {goto = [x, y], tolerance, timeout} or {wander = true, duration}",
                     ));
                 }
             };
@@ -572,6 +677,7 @@ impl Scenario {
                     .map(|s| match s {
                         ScriptStep::Velocity { duration, .. } => *duration,
                         ScriptStep::Goto { timeout, .. } => *timeout,
+                        ScriptStep::Wander { duration } => *duration,
                     })
                     .sum::<f64>()
             })

@@ -6,8 +6,11 @@ pub mod builtin;
 mod checker;
 mod config;
 mod exchange;
+pub mod stage_world;
+pub mod worldfile;
 
 pub use config::{
-    DriveLimits, LidarSpec, OdometryNoise, RobotSpec, Scenario, ScriptStep, SlamSpec, WorldSpec,
+    BoxSpec, DriveLimits, LidarSpec, OdometryNoise, RobotSpec, Scenario, ScriptStep, SlamSpec,
+    StageFloorplanSpec, WorldSpec,
 };
 pub use exchange::{ExchangePolicy, ExchangeSpec, FiducialSpec, LinkSpec, ValidationSpec};

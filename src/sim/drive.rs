@@ -1,5 +1,6 @@
 //! Differential drive and the teleop script that drives it.
 
+use super::wander::Wander;
 use crate::pose::{Pose2, normalize_angle, xy_theta};
 use crate::scenario::{DriveLimits, ScriptStep};
 
@@ -45,16 +46,18 @@ pub struct Teleop {
     index: usize,
     elapsed: f64,
     limits: DriveLimits,
+    wander: Wander,
 }
 
 impl Teleop {
-    /// A player for `steps`.
-    pub fn new(steps: Vec<ScriptStep>, limits: DriveLimits) -> Self {
+    /// A player for `steps`; `wander` drives its wander steps.
+    pub fn new(steps: Vec<ScriptStep>, limits: DriveLimits, wander: Wander) -> Self {
         Self {
             steps,
             index: 0,
             elapsed: 0.0,
             limits,
+            wander,
         }
     }
 
@@ -63,10 +66,20 @@ impl Teleop {
         self.index >= self.steps.len()
     }
 
-    /// The command (v, ω) for the next `dt`, given where the robot is.
-    pub fn command(&mut self, pose: &Pose2, dt: f64) -> (f64, f64) {
+    /// The command (v, ω) for the next `dt`, given where the robot is and the scan its laser took
+    /// now, if it took one (a wandering robot decides on its scans).
+    pub fn command(&mut self, pose: &Pose2, dt: f64, scan: Option<&[f32]>) -> (f64, f64) {
         while let Some(step) = self.steps.get(self.index) {
             match *step {
+                ScriptStep::Wander { duration } => {
+                    if self.elapsed + 0.5 * dt < duration {
+                        self.elapsed += dt;
+                        if let Some(ranges) = scan {
+                            self.wander.on_scan(ranges);
+                        }
+                        return self.wander.command();
+                    }
+                }
                 ScriptStep::Velocity { v, w, duration } => {
                     // Half a step of slack, so that a 2 s segment at dt = 0.1 is exactly 20 steps.
                     if self.elapsed + 0.5 * dt < duration {
@@ -143,9 +156,9 @@ mod tests {
                 duration: 0.3,
             },
         ];
-        let mut t = Teleop::new(steps, DriveLimits::default());
+        let mut t = Teleop::new(steps, DriveLimits::default(), Wander::new(0, 0));
         let p = pose(0.0, 0.0, 0.0);
-        let cmds: Vec<_> = (0..25).map(|_| t.command(&p, 0.1)).collect();
+        let cmds: Vec<_> = (0..25).map(|_| t.command(&p, 0.1, None)).collect();
         assert!(cmds[..20].iter().all(|&c| c == (0.5, 0.0)));
         assert!(cmds[20..23].iter().all(|&c| c == (0.0, 1.0)));
         assert_eq!(cmds[23], (0.0, 0.0));
@@ -160,13 +173,13 @@ mod tests {
             tolerance: 0.05,
             timeout: 10.0,
         }];
-        let mut t = Teleop::new(steps, DriveLimits::default());
-        let (v, w) = t.command(&pose(0.0, 0.0, 0.0), 0.1);
+        let mut t = Teleop::new(steps, DriveLimits::default(), Wander::new(0, 0));
+        let (v, w) = t.command(&pose(0.0, 0.0, 0.0), 0.1, None);
         assert_eq!(v, 0.0);
         assert!(w > 0.0, "turns left towards +y");
-        let (v, _) = t.command(&pose(0.0, 0.0, std::f64::consts::FRAC_PI_2), 0.1);
+        let (v, _) = t.command(&pose(0.0, 0.0, std::f64::consts::FRAC_PI_2), 0.1, None);
         assert!(v > 0.0);
-        t.command(&pose(0.0, 0.99, std::f64::consts::FRAC_PI_2), 0.1);
+        t.command(&pose(0.0, 0.99, std::f64::consts::FRAC_PI_2), 0.1, None);
         assert!(t.finished());
     }
 }

@@ -172,6 +172,7 @@ mod tests {
             max_range: 8.0,
             noise_sigma: 0.0,
             rate_hz: 10.0,
+            mount: [0.0; 3],
         };
         let lidar = Lidar::new(spec, 0, 0);
         let sensor = pose(3.0, 3.0, 0.3);
@@ -212,6 +213,7 @@ mod tests {
             max_range: 8.0,
             noise_sigma: 0.0,
             rate_hz: 10.0,
+            mount: [0.0; 3],
         };
         let lidar = Lidar::new(spec, 0, 0);
         let behind = Body {

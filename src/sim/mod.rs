@@ -8,6 +8,7 @@ pub mod lidar;
 pub mod odometry;
 pub mod physics;
 pub mod simulation;
+pub mod wander;
 
 pub use fiducial::Detection;
 pub use simulation::{ScanReading, Simulation};
@@ -21,6 +22,7 @@ pub(crate) enum Stream {
     Lidar = 1,
     Odometry = 2,
     Fiducial = 3,
+    Wander = 4,
 }
 
 /// A random generator for one source of one robot, derived from the scenario's seed, so that adding

@@ -6,6 +6,7 @@ use super::fiducial::{Detection, Fiducial, Target};
 use super::lidar::{Body, Lidar};
 use super::odometry::Odometry;
 use super::physics::Physics;
+use super::wander::Wander;
 use crate::error::Result;
 use crate::pose::{Pose2, position};
 use crate::scenario::{RobotSpec, Scenario};
@@ -83,7 +84,7 @@ impl Simulation {
             .map(|(i, r)| SimRobot {
                 spec: r.clone(),
                 drive: DiffDrive::new(r.limits),
-                teleop: Teleop::new(r.script.clone(), r.limits),
+                teleop: Teleop::new(r.script.clone(), r.limits, Wander::new(scenario.seed, i)),
                 override_command: None,
                 odometry: Odometry::new(r.odometry, r.start, scenario.seed, i),
                 lidar: Lidar::new(r.lidar, scenario.seed, i),
@@ -151,10 +152,14 @@ impl Simulation {
     /// robot order.
     pub fn step(&mut self) -> Vec<ScanReading> {
         let readings = self.sense();
+        let mut next = readings.iter().peekable();
         for (i, r) in self.robots.iter_mut().enumerate() {
+            let scan = next
+                .next_if(|reading| reading.robot == i)
+                .map(|reading| reading.ranges.as_slice());
             let (cv, cw) = match r.override_command {
                 Some(c) => c,
-                None => r.teleop.command(&r.truth, self.dt),
+                None => r.teleop.command(&r.truth, self.dt, scan),
             };
             let (v, w) = r.drive.update(cv, cw, self.dt);
             self.physics.set_velocity(i, v, w);
@@ -217,7 +222,8 @@ impl Simulation {
             index.near(&bodies, i, r.spec.lidar.max_range, &mut near);
             others.clear();
             others.extend(near.iter().map(|&j| bodies[j]));
-            let ranges = r.lidar.scan(&self.caster, &r.truth, &others);
+            let sensor = r.truth * r.spec.lidar.mount_pose();
+            let ranges = r.lidar.scan(&self.caster, &sensor, &others);
             let detections = match &mut r.fiducial {
                 Some(f) => f.detect(&self.caster, &r.truth, i, &targets),
                 None => Vec::new(),

@@ -36,6 +36,36 @@ pub struct BeamLayout {
     pub increment: f64,
     /// Readings at or beyond this are no return (m).
     pub max_range: f64,
+    /// The laser's pose on the robot: beams start at its origin, along its heading.
+    pub mount: Pose2,
+}
+
+impl BeamLayout {
+    /// The layout of a simulated laser.
+    pub fn of_lidar(spec: &crate::scenario::LidarSpec) -> Self {
+        let (first_bearing, increment) = spec.beam_angles();
+        Self {
+            first_bearing,
+            increment,
+            max_range: spec.max_range,
+            mount: spec.mount_pose(),
+        }
+    }
+
+    /// A laser at the robot's centre looking ahead (a log's, whose poses are the laser's).
+    pub fn centred(first_bearing: f64, increment: f64, max_range: f64) -> Self {
+        Self {
+            first_bearing,
+            increment,
+            max_range,
+            mount: Pose2::identity(),
+        }
+    }
+
+    /// Where the beams of a robot at `at` start.
+    pub fn origin_at(&self, at: &Pose2) -> Point2<f64> {
+        at * Point2::from(self.mount.translation.vector)
+    }
 }
 
 /// How uncertain odometry is, as GMapping's motion model states it (`srr`, `srt`, `str`, `stt`):
@@ -423,7 +453,7 @@ impl GridSlam {
                 self.local_maps.remove(0);
             }
         }
-        let robot = position(&self.pose);
+        let robot = self.layout.origin_at(&self.pose);
         for local in &mut self.local_maps {
             local.add(&self.beams, robot, &self.options, &mut self.hits);
         }
@@ -449,7 +479,8 @@ impl GridSlam {
                 let at = self.trajectory[i].pose;
                 beams.clear();
                 beams.extend(back_end.beams(i).iter().map(|b| b.placed(&at)));
-                local.add(&beams, position(&at), &self.options, &mut self.hits);
+                let origin = self.layout.origin_at(&at);
+                local.add(&beams, origin, &self.options, &mut self.hits);
             }
         }
     }
@@ -473,7 +504,7 @@ impl GridSlam {
             self.grow_to_fit(&at);
             let map = self.map.as_mut().expect("the map was just made");
             self.inserter
-                .insert(map, position(&at), &self.beams, &mut self.hits);
+                .insert(map, self.layout.origin_at(&at), &self.beams, &mut self.hits);
         }
         self.back_end = Some(back_end);
         let map = self.map.as_ref().expect("the map was just made");
@@ -488,8 +519,9 @@ impl GridSlam {
     fn beam_direction(&mut self, i: usize) -> (f64, f64) {
         if self.bearings.len() <= i {
             let (first, inc) = (self.layout.first_bearing, self.layout.increment);
+            let turn = self.layout.mount.rotation.angle();
             self.bearings.extend((self.bearings.len()..=i).map(|k| {
-                let (s, c) = (first + k as f64 * inc).sin_cos();
+                let (s, c) = (turn + first + k as f64 * inc).sin_cos();
                 (c, s)
             }));
         }
@@ -509,7 +541,9 @@ impl GridSlam {
             }
             if self.is_return(r) && (r as f64) <= self.options.max_usable_range {
                 let (c, s) = self.beam_direction(i);
-                self.points.push(Point2::new(c * r as f64, s * r as f64));
+                let o = self.layout.mount.translation.vector;
+                self.points
+                    .push(Point2::new(o.x + c * r as f64, o.y + s * r as f64));
             }
         }
     }
@@ -534,8 +568,9 @@ impl GridSlam {
                 (false, length)
             };
             let (c, s) = self.beam_direction(i);
+            let o = self.layout.mount.translation.vector;
             self.local_beams.push(Beam {
-                end: Point2::new(c * length, s * length),
+                end: Point2::new(o.x + c * length, o.y + s * length),
                 hit,
             });
         }
@@ -548,8 +583,12 @@ impl GridSlam {
             .map
             .as_mut()
             .expect("a map exists after the first scan");
-        self.inserter
-            .insert(map, position(&self.pose), &self.beams, &mut self.hits);
+        self.inserter.insert(
+            map,
+            self.layout.origin_at(&self.pose),
+            &self.beams,
+            &mut self.hits,
+        );
         self.since_rebuild += 1;
         match &mut self.field {
             Some(field) if self.since_rebuild < self.options.field_rebuild_every => {
@@ -777,12 +816,7 @@ mod tests {
             fov: std::f64::consts::TAU,
             ..LidarSpec::default()
         };
-        let (first_bearing, increment) = spec.beam_angles();
-        BeamLayout {
-            first_bearing,
-            increment,
-            max_range: spec.max_range,
-        }
+        BeamLayout::of_lidar(&spec)
     }
 
     #[test]

@@ -15,7 +15,7 @@ use crate::io::limits::ReadLimits;
 use crate::io::{carmen, scan_log, trajectory_csv};
 use crate::pictures::{Picture, ROBOT_COLOURS, known_part, save_png};
 use crate::pose::Pose2;
-use crate::pose::position;
+use crate::pose::{pose, position};
 use crate::scenario::OdometryNoise;
 use crate::score::{AbsoluteError, RelativeError, absolute_error, relative_error};
 use crate::sim::odometry::{decompose_motion, sample_motion};
@@ -141,9 +141,12 @@ pub fn read_recording(
             format: "mrmap",
             robot: lidar.robot.clone(),
             layout: BeamLayout {
-                first_bearing: lidar.first_bearing,
-                increment: lidar.increment,
-                max_range: max_range.unwrap_or(lidar.max_range),
+                mount: pose(lidar.mount[0], lidar.mount[1], lidar.mount[2]),
+                ..BeamLayout::centred(
+                    lidar.first_bearing,
+                    lidar.increment,
+                    max_range.unwrap_or(lidar.max_range),
+                )
             },
             scans: log
                 .scans
@@ -189,11 +192,7 @@ pub fn read_recording(
         Recording {
             format: "carmen",
             robot: "robot".into(),
-            layout: BeamLayout {
-                first_bearing,
-                increment,
-                max_range,
-            },
+            layout: BeamLayout::centred(first_bearing, increment, max_range),
             scans: log
                 .scans
                 .into_iter()

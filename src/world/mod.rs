@@ -3,6 +3,7 @@
 pub mod colliders;
 pub mod designs;
 pub mod drawing;
+pub mod floorplan;
 pub mod raster;
 pub mod raycast;
 
