@@ -3,7 +3,7 @@
 # beside Stage 4.3's (headless, one thread, on this kind of machine), as ratios.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo bench --bench stage_compare -- "$@" >/dev/null
+cargo bench --bench stage_compare -- "$@" >/dev/null 2>&1
 python3 - <<'PY'
 import json, pathlib
 stage = {180: {1: 596, 3: 309, 10: 75, 100: 4.3, 1000: 0.19},

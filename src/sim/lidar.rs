@@ -102,11 +102,12 @@ impl Lidar {
             .iter()
             .map(|h| h.map_or(NO_RETURN, |d| d as f32))
             .collect();
-        self.add_bodies(&mut ranges, sensor, bodies);
+        self.add_bodies(&mut ranges, sensor, bodies, &queries);
         ranges
     }
 
-    fn add_bodies(&self, ranges: &mut [f32], sensor: &Pose2, bodies: &[Body]) {
+    /// Shortens the beams that hit a body first; `queries` hold the beams' world directions.
+    fn add_bodies(&self, ranges: &mut [f32], sensor: &Pose2, bodies: &[Body], queries: &[RayQuery]) {
         let n = ranges.len() as i64;
         let origin = position(sensor);
         let heading = sensor.rotation.angle();
@@ -130,9 +131,8 @@ impl Lidar {
                 if j < 0 || j >= n {
                     continue;
                 }
-                let a = heading + self.first + j as f64 * self.increment;
-                let (dy, dx) = a.sin_cos();
-                let ray = Ray::new(to_glam(&origin), to_glam(&Point2::new(dx, dy)));
+                let q = &queries[j as usize];
+                let ray = Ray::new(to_glam(&origin), to_glam(&Point2::new(q.dx, q.dy)));
                 let current = ranges[j as usize];
                 let limit = if current.is_finite() {
                     current

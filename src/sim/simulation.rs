@@ -57,6 +57,9 @@ pub struct RobotTruth {
     pub collisions: u32,
 }
 
+/// Scans due at once from which they are taken on several threads.
+const PARALLEL_SCANS: usize = 8;
+
 /// A running simulation.
 pub struct Simulation {
     dt: f64,
@@ -211,31 +214,43 @@ impl Simulation {
                 radius: r.spec.radius,
             })
             .collect();
-        let mut readings = Vec::new();
-        let mut near = Vec::new();
-        let mut others = Vec::new();
-        for (i, r) in self.robots.iter_mut().enumerate() {
-            if r.next_scan > now {
-                continue;
-            }
+        let time = self.time;
+        let caster = &self.caster;
+        let mut due: Vec<(usize, &mut SimRobot, Option<ScanReading>)> = self
+            .robots
+            .iter_mut()
+            .enumerate()
+            .filter(|(_, r)| r.next_scan <= now)
+            .map(|(i, r)| (i, r, None))
+            .collect();
+        let scan = |(i, r, out): &mut (usize, &mut SimRobot, Option<ScanReading>)| {
+            let i = *i;
             r.next_scan += 1.0 / r.spec.lidar.rate_hz;
+            let mut near = Vec::new();
             index.near(&bodies, i, r.spec.lidar.max_range, &mut near);
-            others.clear();
-            others.extend(near.iter().map(|&j| bodies[j]));
+            let others: Vec<Body> = near.iter().map(|&j| bodies[j]).collect();
             let sensor = r.truth * r.spec.lidar.mount_pose();
-            let ranges = r.lidar.scan(&self.caster, &sensor, &others);
+            let ranges = r.lidar.scan(caster, &sensor, &others);
             let detections = match &mut r.fiducial {
-                Some(f) => f.detect(&self.caster, &r.truth, i, &targets),
+                Some(f) => f.detect(caster, &r.truth, i, &targets),
                 None => Vec::new(),
             };
-            readings.push(ScanReading {
+            *out = Some(ScanReading {
                 robot: i,
-                time: self.time,
+                time,
                 odometry: r.odometry.pose(),
                 ranges,
                 detections,
             });
+        };
+        // Each robot's scan draws only from its own streams, so scans may run on any thread; below
+        // a handful, starting threads costs more than the scans.
+        if due.len() >= PARALLEL_SCANS {
+            crate::parallel::for_each_mut(&mut due, scan);
+        } else {
+            due.iter_mut().for_each(scan);
         }
+        let readings: Vec<ScanReading> = due.into_iter().filter_map(|(_, _, r)| r).collect();
         readings
     }
 }
