@@ -107,7 +107,13 @@ impl Lidar {
     }
 
     /// Shortens the beams that hit a body first; `queries` hold the beams' world directions.
-    fn add_bodies(&self, ranges: &mut [f32], sensor: &Pose2, bodies: &[Body], queries: &[RayQuery]) {
+    fn add_bodies(
+        &self,
+        ranges: &mut [f32],
+        sensor: &Pose2,
+        bodies: &[Body],
+        queries: &[RayQuery],
+    ) {
         let n = ranges.len() as i64;
         let origin = position(sensor);
         let heading = sensor.rotation.angle();
