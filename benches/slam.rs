@@ -98,8 +98,7 @@ fn whole_log(c: &mut Criterion) {
         eprintln!("shared data missing: whole_log skipped");
         return;
     }
-    let recording =
-        mrmap::slam::replay::read_recording(&log, None, None, Default::default()).unwrap();
+    let recording = mrmap::replay::read_recording(&log, None, None, Default::default()).unwrap();
     let poses: Vec<_> = recording.scans.iter().map(|s| s.1).collect();
     let noise = mrmap::scenario::OdometryNoise {
         alpha1: 0.0125,
@@ -112,7 +111,7 @@ fn whole_log(c: &mut Criterion) {
         scans: recording
             .scans
             .iter()
-            .zip(mrmap::slam::replay::perturb(&poses, &noise, 3))
+            .zip(mrmap::replay::perturb(&poses, &noise, 3))
             .map(|((t, _, ranges), odometry)| (*t, odometry, ranges.clone()))
             .collect(),
     };

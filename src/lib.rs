@@ -16,10 +16,12 @@ pub mod numeric;
 pub mod parallel;
 pub mod pictures;
 pub mod pose;
+pub mod replay;
 pub mod robot;
 pub mod run;
 pub mod scenario;
 pub mod score;
+pub mod sensing;
 pub mod sim;
 pub mod slam;
 #[cfg(feature = "viewer")]

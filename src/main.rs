@@ -6,11 +6,11 @@ mod cli;
 use clap::Parser;
 use cli::{Cli, Command};
 use mrmap::evaluate::log_pieces::{PieceMap, RealCase};
+use mrmap::replay::{ReplayOptions, ReplayReport, replay};
 use mrmap::run::{Report, RunOptions, run};
 use mrmap::scenario::{OdometryNoise, builtin};
 use mrmap::score::{AbsoluteError, RelativeError};
 use mrmap::slam::SlamOptions;
-use mrmap::slam::replay::{ReplayOptions, ReplayReport, replay};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 

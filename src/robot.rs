@@ -4,7 +4,7 @@
 
 use crate::pose::Pose2;
 use crate::scenario::RobotSpec;
-use crate::sim::{Detection, ScanReading};
+use crate::sensing::{Detection, ScanReading};
 use crate::slam::{BeamLayout, GridSlam, SlamOptions, TrajectoryPoint};
 
 /// A teammate seen: when, who, where relative to the robot, and where the robot thought it was.

@@ -5,10 +5,10 @@
 mod testenv;
 
 use mrmap::io::trajectory_csv;
+use mrmap::replay::{ReplayOptions, replay};
 use mrmap::run::{RunOptions, run};
 use mrmap::scenario::{OdometryNoise, builtin};
 use mrmap::slam::SlamOptions;
-use mrmap::slam::replay::{ReplayOptions, replay};
 use std::path::{Path, PathBuf};
 use testenv::TestEnv;
 

@@ -27,8 +27,8 @@ use crate::merge::evaluation::{
     NEAR_MISS_CELLS, NEAR_MISS_DEG, Outcome, SUCCESS_CELLS, SUCCESS_DEG,
 };
 use crate::pose::{Pose2, angle_distance, pose, xy_theta};
+use crate::replay::{Recording, perturb, read_recording};
 use crate::scenario::OdometryNoise;
-use crate::slam::replay::{Recording, perturb, read_recording};
 use crate::slam::{GridSlam, SlamOptions};
 use nalgebra::Point2;
 use rand::{RngExt, SeedableRng};

@@ -16,7 +16,7 @@
 use super::limits::{Capped, ReadLimits, lines_within};
 use crate::error::{Error, Result};
 use crate::pose::{Pose2, pose, xy_theta};
-use crate::sim::ScanReading;
+use crate::sensing::ScanReading;
 use std::io::{BufRead, Write};
 use std::path::Path;
 

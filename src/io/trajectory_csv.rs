@@ -2,29 +2,27 @@
 
 use crate::error::{Error, Result};
 use crate::io::atomic::write_file_atomically;
-use crate::pose::xy_theta;
-use crate::slam::TrajectoryPoint;
+use crate::pose::{Pose2, xy_theta};
 use std::fmt::Write;
 use std::path::Path;
 
 /// The header line.
 pub const HEADER: &str = "timestamp,x,y,theta";
 
-/// The file's text.
-pub fn to_csv(points: &[TrajectoryPoint]) -> String {
-    let mut s = String::with_capacity(48 * (points.len() + 1));
-    s.push_str(HEADER);
+/// The file's text for (timestamp, pose) rows.
+pub fn to_csv<'a>(rows: impl IntoIterator<Item = (f64, &'a Pose2)>) -> String {
+    let mut s = String::from(HEADER);
     s.push('\n');
-    for p in points {
-        let (x, y, th) = xy_theta(&p.pose);
-        writeln!(s, "{:.6},{x:.6},{y:.6},{th:.6}", p.time).expect("writing to a String");
+    for (time, pose) in rows {
+        let (x, y, th) = xy_theta(pose);
+        writeln!(s, "{time:.6},{x:.6},{y:.6},{th:.6}").expect("writing to a String");
     }
     s
 }
 
-/// Writes `points` to `path` atomically.
-pub fn write(path: &Path, points: &[TrajectoryPoint]) -> Result<()> {
-    write_file_atomically(path, to_csv(points).as_bytes())
+/// Writes (timestamp, pose) rows to `path` atomically.
+pub fn write<'a>(path: &Path, rows: impl IntoIterator<Item = (f64, &'a Pose2)>) -> Result<()> {
+    write_file_atomically(path, to_csv(rows).as_bytes())
 }
 
 /// Reads a trajectory file back: (timestamp, x, y, θ) rows.

@@ -12,7 +12,7 @@ use crate::merge::command::{finest_resolution, merge_maps};
 use crate::merge::temporal::PairState;
 use crate::merge::{AlignOptions, AlignStatus, Alignment, Hypothesis};
 use crate::pose::{Pose2, xy_theta};
-use crate::sim::ScanReading;
+use crate::sensing::ScanReading;
 use nalgebra::Point2;
 use std::path::{Path, PathBuf};
 

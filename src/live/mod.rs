@@ -9,7 +9,8 @@ use crate::exchange::{Channel, Exchange, Published};
 use crate::pose::{Pose2, position};
 use crate::robot::RobotAgent;
 use crate::scenario::{Scenario, builtin};
-use crate::sim::{ScanReading, Simulation};
+use crate::sensing::ScanReading;
+use crate::sim::Simulation;
 use crate::world::World;
 use std::time::Instant;
 

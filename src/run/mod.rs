@@ -176,7 +176,7 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         MapServerMap::from_occupancy(&map).save(&staged.path(format!("{dir}/map.yaml"))?, None)?;
         trajectory_csv::write(
             &staged.path(format!("{dir}/trajectory.csv"))?,
-            r.trajectory(),
+            r.trajectory().iter().map(|p| (p.time, &p.pose)),
         )?;
         robot_maps.push(map);
     }

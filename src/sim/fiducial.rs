@@ -5,33 +5,11 @@
 use super::{Stream, rng_for};
 use crate::pose::{Pose2, normalize_angle, position};
 use crate::scenario::FiducialSpec;
+pub use crate::sensing::Detection;
 use crate::world::RayCaster;
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
-
-/// One teammate seen.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Detection {
-    /// Index of the teammate (its fiducial id).
-    pub teammate: usize,
-    /// Distance to its centre (m).
-    pub range: f64,
-    /// Bearing of its centre from the detector's heading (rad).
-    pub bearing: f64,
-    /// Its heading relative to the detector's heading (rad).
-    pub heading: f64,
-    /// Its body radius (m), as a fiducial reports the size of what it sees.
-    pub radius: f64,
-}
-
-impl Detection {
-    /// The teammate's pose in the detector's frame.
-    pub fn relative_pose(&self) -> Pose2 {
-        let (s, c) = self.bearing.sin_cos();
-        crate::pose::pose(self.range * c, self.range * s, self.heading)
-    }
-}
 
 /// A teammate as the detector may see it.
 #[derive(Debug, Clone, Copy)]

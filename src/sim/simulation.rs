@@ -2,7 +2,7 @@
 
 use super::bodies::BodyIndex;
 use super::drive::{DiffDrive, Teleop};
-use super::fiducial::{Detection, Fiducial, Target};
+use super::fiducial::{Fiducial, Target};
 use super::lidar::{Body, Lidar};
 use super::odometry::Odometry;
 use super::physics::Physics;
@@ -10,22 +10,8 @@ use super::wander::Wander;
 use crate::error::Result;
 use crate::pose::{Pose2, position};
 use crate::scenario::{RobotSpec, Scenario};
+pub use crate::sensing::ScanReading;
 use crate::world::{RayCaster, World};
-
-/// What a robot's sensors report at a scan time: all a robot ever learns about the world.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ScanReading {
-    /// Index of the robot.
-    pub robot: usize,
-    /// Simulated time (s).
-    pub time: f64,
-    /// Odometry pose, in the robot's odometry frame.
-    pub odometry: Pose2,
-    /// Ranges (m), one per beam; `f32::INFINITY` where there was no return.
-    pub ranges: Vec<f32>,
-    /// Teammates the fiducial detector saw at the scan time (empty without one).
-    pub detections: Vec<Detection>,
-}
 
 struct SimRobot {
     spec: RobotSpec,

@@ -1,6 +1,6 @@
 //! Per-robot grid SLAM: beam insertion into a log-odds grid, a likelihood field of the map, a
 //! correlative scan matcher with branch and bound (Olson 2009) and a Gauss–Newton refinement
-//! (as Hector SLAM), put together by [`GridSlam`]; and log replay (`mrmap slam`).
+//! (as Hector SLAM), put together by [`GridSlam`]. Replaying a log through it (`mrmap slam`) is `crate::replay`, above.
 
 pub mod correlative;
 pub mod field;
@@ -13,4 +13,3 @@ pub mod pose_graph;
 pub use grid_slam::{
     BeamLayout, GridSlam, MapSize, OdometryUncertainty, SlamOptions, TrajectoryPoint,
 };
-pub mod replay;

@@ -6,8 +6,6 @@
 //! The map frame is the frame of the log's poses (its first pose is the first SLAM pose), so the
 //! SLAM trajectory and the log's poses compare directly.
 
-use super::loop_closure::{BackEndStats, Closure};
-use super::{BeamLayout, GridSlam, SlamOptions};
 use crate::error::{Error, Result};
 use crate::grid::{MapServerMap, OccupancyGrid};
 use crate::io::atomic::{StagedDir, write_json};
@@ -19,6 +17,8 @@ use crate::pose::{pose, position};
 use crate::scenario::OdometryNoise;
 use crate::score::{AbsoluteError, RelativeError, absolute_error, relative_error};
 use crate::sim::odometry::{decompose_motion, sample_motion};
+use crate::slam::loop_closure::{BackEndStats, Closure};
+use crate::slam::{BeamLayout, GridSlam, SlamOptions};
 use rand::SeedableRng;
 use serde::Serialize;
 use std::io::BufRead;
@@ -266,7 +266,10 @@ pub fn replay(log: &Path, opts: &ReplayOptions) -> Result<ReplayReport> {
     let wall_seconds = started.elapsed().as_secs_f64();
     let map = slam.map().expect("at least one scan was processed");
     MapServerMap::from_occupancy(map).save(&staged.path("map.yaml")?, None)?;
-    trajectory_csv::write(&staged.path("trajectory.csv")?, slam.trajectory())?;
+    trajectory_csv::write(
+        &staged.path("trajectory.csv")?,
+        slam.trajectory().iter().map(|p| (p.time, &p.pose)),
+    )?;
     let estimate: Vec<Pose2> = slam.trajectory().iter().map(|p| p.pose).collect();
     let report = ReplayReport {
         log: log.display().to_string(),
