@@ -573,47 +573,23 @@ impl Converter {
                 format!("`drive \"{d}\"` (mrmap's robots drive differentially)"),
             );
         }
-        let bound = |key: &str, k: usize, default: f64| {
-            e.get(key).and_then(|p| number(p, k)).unwrap_or(default)
+        // Stage's bounds are [xmin xmax ymin ymax zmin zmax amin amax] (angles in degrees); the
+        // limit is the larger magnitude of a pair. Its defaults: ±1 m/s (m/s²) and ±90 °/s (°/s²).
+        let largest = |key: &str, k: usize, default: f64| {
+            let at = |k: usize, d: f64| e.get(key).and_then(|p| number(p, k)).unwrap_or(d);
+            at(k, -default).abs().max(at(k + 1, default).abs())
         };
-        // Stage's bounds are [xmin xmax ymin ymax zmin zmax amin amax]; its defaults ±1 m/s and
-        // ±90 °/s for both.
         let mut limits = Table::new();
-        let speed = |lo: f64, hi: f64| lo.abs().max(hi.abs());
-        limits.insert(
-            "v_max".into(),
-            Toml::Float(speed(
-                bound("velocity_bounds", 0, -1.0),
-                bound("velocity_bounds", 1, 1.0),
-            )),
-        );
-        limits.insert(
-            "w_max".into(),
-            Toml::Float(
-                speed(
-                    bound("velocity_bounds", 6, -90.0),
-                    bound("velocity_bounds", 7, 90.0),
-                )
-                .to_radians(),
-            ),
-        );
-        limits.insert(
-            "a_max".into(),
-            Toml::Float(speed(
-                bound("acceleration_bounds", 0, -1.0),
-                bound("acceleration_bounds", 1, 1.0),
-            )),
-        );
-        limits.insert(
-            "alpha_max".into(),
-            Toml::Float(
-                speed(
-                    bound("acceleration_bounds", 6, -90.0),
-                    bound("acceleration_bounds", 7, 90.0),
-                )
-                .to_radians(),
-            ),
-        );
+        for (name, key, k, default, degrees) in [
+            ("v_max", "velocity_bounds", 0, 1.0, false),
+            ("w_max", "velocity_bounds", 6, 90.0, true),
+            ("a_max", "acceleration_bounds", 0, 1.0, false),
+            ("alpha_max", "acceleration_bounds", 6, 90.0, true),
+        ] {
+            let v = largest(key, k, default);
+            let v = if degrees { v.to_radians() } else { v };
+            limits.insert(name.into(), Toml::Float(v));
+        }
         r.insert("limits".into(), Toml::Table(limits));
         match e.get("ctrl").and_then(text) {
             None | Some("wander") => {}

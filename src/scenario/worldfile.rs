@@ -120,27 +120,18 @@ pub struct Worldfile {
 impl Worldfile {
     /// Reads `path` and everything it includes.
     pub fn load(path: &Path) -> Result<Self> {
-        let mut reader = Reader::default();
-        let mut root = Entity {
-            kind: "world".into(),
-            lineage: vec!["world".into()],
-            properties: Vec::new(),
-            children: Vec::new(),
-            at: Location {
-                file: path.to_path_buf(),
-                line: 1,
-            },
-        };
-        let statements = reader.read_file(path, None, 0)?;
-        reader.apply(&mut root, &statements, 0)?;
-        Ok(Self {
-            path: path.to_path_buf(),
-            root,
-        })
+        Self::read(path, |reader| reader.read_file(path, None, 0))
     }
 
     /// Reads worldfile text; `path` names it in errors and anchors its includes.
     pub fn parse(path: &Path, text: &str) -> Result<Self> {
+        Self::read(path, |reader| reader.parse_text(path, text, 0))
+    }
+
+    fn read(
+        path: &Path,
+        statements: impl FnOnce(&mut Reader) -> Result<Vec<Statement>>,
+    ) -> Result<Self> {
         let mut reader = Reader::default();
         let mut root = Entity {
             kind: "world".into(),
@@ -152,7 +143,7 @@ impl Worldfile {
                 line: 1,
             },
         };
-        let statements = reader.parse_text(path, text, 0)?;
+        let statements = statements(&mut reader)?;
         reader.apply(&mut root, &statements, 0)?;
         Ok(Self {
             path: path.to_path_buf(),
