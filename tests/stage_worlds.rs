@@ -102,7 +102,7 @@ fn autolab_and_willow_run_and_map() {
     let Some(dir) = stage_worlds() else { return };
     let env = TestEnv::new();
     for (world, seconds, robots) in [
-        ("autolab.world", "15", 30),
+        ("autolab.world", "5", 30),
         ("willow-erratic.world", "60", 1),
     ] {
         let arg = dir.join(world);
@@ -119,9 +119,10 @@ fn autolab_and_willow_run_and_map() {
         let r = report(&env.path().join(world));
         let list = r["robots"].as_array().unwrap();
         assert_eq!(list.len(), robots, "{world}");
-        // Thirty robots in one lab get in each other's way; together they still cover ground.
+        // Thirty robots in one lab get in each other's way; together they still cover ground. (The
+        // run's cost is the final merge of 435 pairs, so autolab runs only 5 s.)
         let travelled: f64 = list.iter().map(|r| r["distance_m"].as_f64().unwrap()).sum();
-        assert!(travelled > robots as f64 * 2.0, "{world}: {travelled} m");
+        assert!(travelled > robots as f64 * 0.5, "{world}: {travelled} m");
         for robot in list {
             let known = robot["map"]["known_cells"].as_u64().unwrap();
             assert!(known > 1000, "{world}: {known}");
