@@ -102,7 +102,10 @@ pub fn scenario_text(path: &Path, sidecar: Option<&Path>, out: &Path) -> Result<
         .and_then(Toml::as_str)
         .expect("a converted world names its image");
     let from_world = path.parent().unwrap_or(Path::new(".")).join(image);
-    let out_dir = out.parent().unwrap_or(Path::new("."));
+    let out_dir = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     let rewritten = relative_to(&from_world, out_dir);
     world.insert(
         "image".into(),
@@ -120,10 +123,14 @@ pub fn scenario_text(path: &Path, sidecar: Option<&Path>, out: &Path) -> Result<
     Ok(text)
 }
 
-/// `target` as a path relative to `base` where both resolve, else `target` made absolute.
+/// `target` as a path relative to `base` where both resolve, else `target` made absolute (where
+/// it resolves).
 fn relative_to(target: &Path, base: &Path) -> PathBuf {
-    let (Ok(t), Ok(b)) = (target.canonicalize(), base.canonicalize()) else {
+    let Ok(t) = target.canonicalize() else {
         return target.to_path_buf();
+    };
+    let Ok(b) = base.canonicalize() else {
+        return t;
     };
     let (tc, bc): (Vec<_>, Vec<_>) = (t.components().collect(), b.components().collect());
     let common = tc.iter().zip(&bc).take_while(|(a, b)| a == b).count();
@@ -703,7 +710,8 @@ impl Converter {
         fiducial: &mut Option<Table>,
     ) {
         let at = compose(parent, pose_of(e, "pose"));
-        let label = format!("{} (line {})", e.lineage[0], e.at.line);
+        let file = e.at.file.file_name().unwrap_or_default().to_string_lossy();
+        let label = format!("{} ({file}:{})", e.lineage[0], e.at.line);
         match e.kind.as_str() {
             "ranger" => {
                 let sensors: Vec<&Entity> =
