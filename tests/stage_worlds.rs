@@ -5,7 +5,9 @@
 
 mod testenv;
 
+use mrmap::grid::CellState;
 use mrmap::pose::position;
+use mrmap::robot::RobotAgent;
 use mrmap::scenario::{builtin, stage_world};
 use mrmap::sim::Simulation;
 use std::path::{Path, PathBuf};
@@ -97,37 +99,56 @@ fn simple_world_robots_wander_ten_minutes_and_map_the_cave() {
     }
 }
 
+/// Autolab's thirty chatterboxes wander and map (in the library: a run's cost there is the final
+/// merge of 435 pairs, not the simulation); willow's erratic runs end to end.
 #[test]
 fn autolab_and_willow_run_and_map() {
     let Some(dir) = stage_worlds() else { return };
-    let env = TestEnv::new();
-    for (world, seconds, robots) in [
-        ("autolab.world", "5", 30),
-        ("willow-erratic.world", "60", 1),
-    ] {
-        let arg = dir.join(world);
-        let out = env.run(&[
-            "run",
-            arg.to_str().unwrap(),
-            "--duration",
-            seconds,
-            "--out",
-            world,
-            "-q",
-        ]);
-        assert_eq!(out.code, 0, "{world}: {}", out.stderr);
-        let r = report(&env.path().join(world));
-        let list = r["robots"].as_array().unwrap();
-        assert_eq!(list.len(), robots, "{world}");
-        // Thirty robots in one lab get in each other's way; together they still cover ground. (The
-        // run's cost is the final merge of 435 pairs, so autolab runs only 5 s.)
-        let travelled: f64 = list.iter().map(|r| r["distance_m"].as_f64().unwrap()).sum();
-        assert!(travelled > robots as f64 * 0.5, "{world}: {travelled} m");
-        for robot in list {
-            let known = robot["map"]["known_cells"].as_u64().unwrap();
-            assert!(known > 1000, "{world}: {known}");
+    let (scenario, _) = stage_world::load(&dir.join("autolab.world"), None).unwrap();
+    assert_eq!(scenario.robots.len(), 30);
+    let world = builtin::load_world(&scenario).unwrap();
+    let mut sim = Simulation::new(&scenario, &world).unwrap();
+    let mut robots: Vec<RobotAgent> = scenario
+        .robots
+        .iter()
+        .enumerate()
+        .map(|(i, spec)| RobotAgent::new(i, spec))
+        .collect();
+    while sim.time() < 10.0 {
+        for reading in sim.step() {
+            robots[reading.robot].observe(&reading);
         }
     }
+    // Thirty robots in one lab get in each other's way; together they still cover ground.
+    let travelled: f64 = (0..30).map(|i| sim.truth(i).distance).sum();
+    assert!(travelled > 30.0, "autolab: {travelled} m");
+    for r in &robots {
+        let map = r.slam().map().expect("a map after 10 s");
+        let known = map
+            .states()
+            .iter()
+            .filter(|s| **s != CellState::Unknown)
+            .count();
+        assert!(known > 1000, "autolab {}: {known} known cells", r.name);
+    }
+
+    let env = TestEnv::new();
+    let arg = dir.join("willow-erratic.world");
+    let out = env.run(&[
+        "run",
+        arg.to_str().unwrap(),
+        "--duration",
+        "60",
+        "--out",
+        "w",
+        "-q",
+    ]);
+    assert_eq!(out.code, 0, "{}", out.stderr);
+    let r = report(&env.path().join("w"));
+    let era = &r["robots"][0];
+    assert!(era["distance_m"].as_f64().unwrap() > 5.0, "{era}");
+    let f1 = era["map"]["occupied_tol1"]["f1"].as_f64().unwrap();
+    assert!(f1 > 0.9, "willow: F1 (1 cell) {f1}");
 }
 
 #[test]
