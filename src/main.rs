@@ -98,12 +98,11 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             out,
             sidecar,
         }) => {
-            let (_, lines) = builtin::resolve_with(&world, sidecar.as_deref())?;
-            for line in &lines {
+            let (text, conversion) =
+                mrmap::scenario::stage_world::scenario_text(&world, sidecar.as_deref(), &out)?;
+            for line in conversion.lines(&world) {
                 eprintln!("{line}");
             }
-            let text =
-                mrmap::scenario::stage_world::scenario_text(&world, sidecar.as_deref(), &out)?;
             mrmap::io::atomic::write_file_atomically(&out, text.as_bytes())?;
             println!("wrote {}", out.display());
             Ok(ExitCode::SUCCESS)

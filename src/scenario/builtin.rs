@@ -52,14 +52,7 @@ pub fn resolve_with(arg: &Path, sidecar: Option<&Path>) -> Result<(Scenario, Vec
     let is_world = arg.extension().is_some_and(|e| e == "world");
     if is_world {
         let (scenario, conversion) = super::stage_world::load(arg, sidecar)?;
-        let mut lines: Vec<String> = conversion.warning(arg).into_iter().collect();
-        lines.extend(
-            conversion
-                .notes
-                .iter()
-                .map(|n| format!("note: {}: {n}", arg.display())),
-        );
-        return Ok((scenario, lines));
+        return Ok((scenario, conversion.lines(arg)));
     }
     if let Some(extra) = sidecar {
         return Err(Error::bad_input(

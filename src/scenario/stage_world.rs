@@ -45,6 +45,17 @@ pub struct Conversion {
 }
 
 impl Conversion {
+    /// What to tell the user about `world`: the warning line, then a line per note.
+    pub fn lines(&self, world: &Path) -> Vec<String> {
+        let mut lines: Vec<String> = self.warning(world).into_iter().collect();
+        lines.extend(
+            self.notes
+                .iter()
+                .map(|n| format!("note: {}: {n}", world.display())),
+        );
+        lines
+    }
+
     /// The one warning line for the whole file, if anything was left out.
     pub fn warning(&self, world: &Path) -> Option<String> {
         if self.not_honoured.is_empty() {
@@ -81,15 +92,24 @@ pub fn load(path: &Path, sidecar: Option<&Path>) -> Result<(Scenario, Conversion
         apply_sidecar(&mut conversion.scenario, table, extra)?;
     }
     let text = toml::to_string(&conversion.scenario).expect("a table serialises");
-    let mut scenario = Scenario::parse(path, &text)?;
-    scenario.path = path.to_path_buf();
-    Ok((scenario, conversion))
+    Ok((Scenario::parse(path, &text)?, conversion))
 }
 
 /// The scenario file `mrmap convert` writes to `out`: the converted world (with `sidecar`
 /// applied), its image path relative to `out`'s folder, headed by what was left out. It is
-/// checked by reading it back as `out` would be read.
-pub fn scenario_text(path: &Path, sidecar: Option<&Path>, out: &Path) -> Result<String> {
+/// checked by reading it back as `out` would be read. Returns the conversion too, for what to
+/// tell the user.
+pub fn scenario_text(
+    path: &Path,
+    sidecar: Option<&Path>,
+    out: &Path,
+) -> Result<(String, Conversion)> {
+    if path.extension().is_none_or(|e| e != "world") {
+        return Err(Error::bad_input(
+            path,
+            "`convert` reads a Stage worldfile (`.world`), and this is not one",
+        ));
+    }
     // `load` has applied the sidecar (given or beside the world) to the table.
     let (_, mut conversion) = load(path, sidecar)?;
     let world = conversion
@@ -120,7 +140,7 @@ pub fn scenario_text(path: &Path, sidecar: Option<&Path>, out: &Path) -> Result<
     }
     text.push_str(&toml::to_string(&conversion.scenario).expect("a table serialises"));
     Scenario::parse(out, &text)?;
-    Ok(text)
+    Ok((text, conversion))
 }
 
 /// `target` as a path relative to `base` where both resolve, else `target` made absolute (where
@@ -323,7 +343,8 @@ impl Converter {
             .get("resolution")
             .and_then(|p| number(p, 0))
             .unwrap_or(0.02);
-        if let Some(ms) = root.get("interval_sim").and_then(|p| number(p, 0)) {
+        let interval_ms = root.get("interval_sim").and_then(|p| number(p, 0));
+        if let Some(ms) = interval_ms {
             scenario.insert("dt".into(), Toml::Float(ms / 1000.0));
         }
         match root.get("quit_time").and_then(|p| number(p, 0)) {
@@ -337,10 +358,7 @@ impl Converter {
                 scenario.insert("duration".into(), Toml::Float(DEFAULT_DURATION_S));
             }
         }
-        let dt = root
-            .get("interval_sim")
-            .and_then(|p| number(p, 0))
-            .map_or(0.1, |ms| ms / 1000.0);
+        let dt = interval_ms.map_or(0.1, |ms| ms / 1000.0);
         // `threads` and `window` tune Stage's own running and drawing.
         self.leftovers(
             "world",
@@ -406,7 +424,8 @@ impl Converter {
             .get("bitmap")
             .and_then(text)
             .ok_or_else(|| self.fail(e, "`bitmap` must be a file name"))?;
-        let image = e.at.file.parent().unwrap_or(Path::new(".")).join(bitmap);
+        let dir = e.at.file.parent().unwrap_or(Path::new("."));
+        let image = dir.join(bitmap);
         if !image.exists() {
             let at = e.get("bitmap").map_or(e.at.line, |p| p.at.line);
             return Err(Error::bad_input(
@@ -466,19 +485,14 @@ impl Converter {
         fp.insert("pose".into(), floats(&pose));
         fp.insert("boundary".into(), Toml::Boolean(boundary));
         let mut world = Table::new();
-        let relative = Path::new(bitmap);
-        let image_key = if relative.is_absolute() {
-            relative.to_path_buf()
+        // The scenario's paths are relative to the worldfile named by the user; a floorplan
+        // written in an include elsewhere keeps its bitmap found through the include's folder
+        // (an absolute bitmap path stays as it is either way).
+        let top = self.path.parent().unwrap_or(Path::new("."));
+        let image_key = if dir == top {
+            Path::new(bitmap)
         } else {
-            let dir = e.at.file.parent().unwrap_or(Path::new("."));
-            let top = self.path.parent().unwrap_or(Path::new("."));
-            // The scenario's paths are relative to the worldfile named by the user; an include
-            // elsewhere keeps its bitmap found by naming the full path.
-            if dir == top {
-                relative.to_path_buf()
-            } else {
-                dir.join(relative)
-            }
+            &image
         };
         world.insert(
             "image".into(),

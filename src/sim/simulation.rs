@@ -236,7 +236,6 @@ impl Simulation {
         } else {
             due.iter_mut().for_each(scan);
         }
-        let readings: Vec<ScanReading> = due.into_iter().filter_map(|(_, _, r)| r).collect();
-        readings
+        due.into_iter().filter_map(|(_, _, r)| r).collect()
     }
 }

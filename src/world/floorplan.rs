@@ -38,14 +38,13 @@ pub struct BoxObstacle {
     pub pose: Pose2,
 }
 
-/// The bitmap's dark pixels and the map from world points to them.
+/// The bitmap's dark pixels and the map from the floorplan box's frame to them.
 struct PlacedBitmap {
     width: usize,
     height: usize,
     wall: Vec<bool>,
     center: [f64; 2],
     scale: [f64; 2],
-    to_local: Pose2,
 }
 
 impl PlacedBitmap {
@@ -80,13 +79,12 @@ impl PlacedBitmap {
             wall,
             center,
             scale: [placement.size[0] / bw, placement.size[1] / bh],
-            to_local: placement.pose.inverse(),
         })
     }
 
-    /// True when the world point falls on a dark pixel.
-    fn is_wall(&self, p: &Point2<f64>) -> bool {
-        let local = self.to_local * p;
+    /// True when a point of the box's frame (centred on the floorplan's pose) falls on a dark
+    /// pixel.
+    fn is_wall(&self, local: &Point2<f64>) -> bool {
         let x = local.x / self.scale[0] + self.center[0];
         let y = local.y / self.scale[1] + self.center[1];
         if x < 0.0 || y < 0.0 {
@@ -146,10 +144,9 @@ impl World {
         let mut walls = vec![false; geometry.len()];
         for row in 0..geometry.height() {
             for col in 0..geometry.width() {
-                let center = geometry.cell_center(col, row);
-                let mut wall = placed.is_wall(&center);
+                let local = to_box * geometry.cell_center(col, row);
+                let mut wall = placed.is_wall(&local);
                 if placement.boundary && !wall {
-                    let local = to_box * center;
                     let (dx, dy) = (half_x - local.x.abs(), half_y - local.y.abs());
                     wall = dx >= -cell / 2.0 && dy >= -cell / 2.0 && (dx < cell || dy < cell);
                 }
