@@ -22,6 +22,7 @@ fn robot_maps(
         seed: None,
         duration,
         progress: false,
+        bag: None,
     };
     let s = builtin::builtin(scenario).unwrap().unwrap();
     let report = run(s, &opts).unwrap();

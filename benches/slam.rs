@@ -98,7 +98,9 @@ fn whole_log(c: &mut Criterion) {
         eprintln!("shared data missing: whole_log skipped");
         return;
     }
-    let recording = mrmap::replay::read_recording(&log, None, None, Default::default()).unwrap();
+    let recording =
+        mrmap::replay::read_recording(&log, None, None, Default::default(), &Default::default())
+            .unwrap();
     let poses: Vec<_> = recording.scans.iter().map(|s| s.1).collect();
     let noise = mrmap::scenario::OdometryNoise {
         alpha1: 0.0125,

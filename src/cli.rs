@@ -36,6 +36,10 @@ pub enum Command {
         /// (scripts, SLAM, exchange); default `X.toml` beside `X.world` if it exists.
         #[arg(long = "with", value_name = "TOML")]
         sidecar: Option<PathBuf>,
+        /// Also record the run as a rosbag2 MCAP bag (scans, odometry, truth, tf, maps, /clock)
+        /// that rviz2, Foxglove and `ros2 bag play` open.
+        #[arg(long, value_name = "BAG.mcap")]
+        bag: Option<PathBuf>,
     },
     /// Write the scenario a Stage worldfile amounts to, to see and edit what was understood.
     Convert {
@@ -82,10 +86,20 @@ pub enum Command {
         #[arg(long = "with", value_name = "TOML")]
         sidecar: Option<PathBuf>,
     },
-    /// Grid SLAM on a recorded log (an mrmap scan log or a CARMEN log, plain or .gz).
+    /// Grid SLAM on a recorded log: a rosbag2 bag (its folder, or a .mcap / .db3 file), an mrmap
+    /// scan log or a CARMEN log (plain or .gz).
     Slam {
-        /// The log.
+        /// The log or bag.
         log: PathBuf,
+        /// A bag's LaserScan topic (default: the only one, or /<robot>/scan with --robot).
+        #[arg(long, value_name = "TOPIC")]
+        scan: Option<String>,
+        /// A bag's Odometry topic (default: the only one that is not a ground truth, else /tf).
+        #[arg(long, value_name = "TOPIC", conflicts_with = "tf")]
+        odom: Option<String>,
+        /// Take a bag's odometry from /tf: the transform that moves the laser's base frame.
+        #[arg(long)]
+        tf: bool,
         /// Output directory (map.yaml + image, trajectory.csv, slam.json); replaced on success.
         #[arg(long, default_value = "slam-out")]
         out: PathBuf,
@@ -98,7 +112,8 @@ pub enum Command {
         /// Map cell size (m).
         #[arg(long, default_value_t = 0.05)]
         resolution: f64,
-        /// Robot to replay from a multi-robot mrmap log (default: the first).
+        /// Robot to replay from a multi-robot mrmap log or bag (default: the first; in a bag, its
+        /// /<robot>/scan, /<robot>/odom and /<robot>/ground_truth).
         #[arg(long)]
         robot: Option<String>,
         /// Readings at or beyond this range are no return (m); default from the log.
@@ -189,7 +204,8 @@ pub enum Command {
     },
     /// Align and merge map_server maps (YAML + PGM/PNG) into one, in the first map's frame.
     Merge {
-        /// The maps (two or more); the first is the reference frame.
+        /// The maps (two or more): map_server YAML files, or BAG:TOPIC for the last
+        /// nav_msgs/OccupancyGrid on a topic of a rosbag2 bag; the first is the reference frame.
         #[arg(required = true, num_args = 2..)]
         maps: Vec<PathBuf>,
         /// The merged map's YAML (its image is written beside it).

@@ -18,6 +18,7 @@ pub mod pictures;
 pub mod pose;
 pub mod replay;
 pub mod robot;
+pub mod ros2;
 pub mod run;
 pub mod scenario;
 pub mod score;

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    restore_default_sigpipe();
+    set_signal_dispositions();
     let cli = Cli::parse();
     match dispatch(cli) {
         Ok(code) => code,
@@ -30,12 +30,16 @@ fn main() -> ExitCode {
 }
 
 /// `mrmap run … | head` must end quietly when `head` closes the pipe, as Unix tools do, instead of
-/// panicking in `println!` (Rust ignores SIGPIPE by default).
-fn restore_default_sigpipe() {
+/// panicking in `println!` (Rust ignores SIGPIPE by default). A file-size limit (`ulimit -f`)
+/// must fail the write that crosses it, so the run can say which file and clean up, instead of
+/// the kernel killing the process there (SIGXFSZ's default).
+fn set_signal_dispositions() {
     #[cfg(unix)]
-    // SAFETY: called first thing in main, before any thread exists; SIG_DFL is a valid handler.
+    // SAFETY: called first thing in main, before any thread exists; SIG_DFL and SIG_IGN are
+    // valid dispositions.
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
     }
 }
 
@@ -53,6 +57,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 seed: None,
                 duration: None,
                 progress: true,
+                bag: None,
             };
             print_run(&run(scenario, &opts)?, &opts.out);
             Ok(ExitCode::SUCCESS)
@@ -64,6 +69,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             duration,
             quiet,
             sidecar,
+            bag,
         }) => {
             let scenario = resolve_telling(&scenario, sidecar.as_deref())?;
             let opts = RunOptions {
@@ -71,6 +77,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 seed,
                 duration,
                 progress: !quiet,
+                bag,
             };
             print_run(&run(scenario, &opts)?, &opts.out);
             Ok(ExitCode::SUCCESS)
@@ -109,6 +116,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         }
         Some(Command::Slam {
             log,
+            scan,
+            odom,
+            tf,
             out,
             odom_noise,
             seed,
@@ -153,6 +163,15 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 limits: mrmap::io::limits::ReadLimits {
                     max_bytes: max_log_bytes,
                     max_line_bytes,
+                },
+                bag: mrmap::ros2::BagTopics {
+                    scan,
+                    odometry: match (odom, tf) {
+                        (Some(topic), _) => mrmap::ros2::OdometrySource::Topic(topic),
+                        (None, true) => mrmap::ros2::OdometrySource::Tf,
+                        (None, false) => mrmap::ros2::OdometrySource::Found,
+                    },
+                    robot: None,
                 },
             };
             print_slam(&replay(&log, &opts)?, &opts.out);

@@ -1,5 +1,5 @@
-//! `mrmap slam LOG`: grid SLAM on a recorded log, without the simulator. Reads mrmap scan logs
-//! (what `mrmap run` writes) and CARMEN logs, plain or gzip. With `--odom-noise` the log's poses are
+//! `mrmap slam LOG`: grid SLAM on a recorded log, without the simulator. Reads rosbag2 bags (MCAP
+//! or SQLite3), mrmap scan logs (what `mrmap run` writes) and CARMEN logs, plain or gzip. With `--odom-noise` the log's poses are
 //! perturbed by the odometry motion model before SLAM sees them, so that the result can be measured
 //! against the log's own poses (which, in the "corrected" public logs, are reference poses).
 //!
@@ -14,6 +14,7 @@ use crate::io::{carmen, scan_log, trajectory_csv};
 use crate::pictures::{Picture, ROBOT_COLOURS, known_part, save_png};
 use crate::pose::Pose2;
 use crate::pose::{pose, position};
+use crate::ros2::{Bag, BagTopics, OdometrySource, is_bag, read_scans};
 use crate::scenario::OdometryNoise;
 use crate::score::{AbsoluteError, RelativeError, absolute_error, relative_error};
 use crate::sim::odometry::{decompose_motion, sample_motion};
@@ -43,6 +44,8 @@ pub struct ReplayOptions {
     pub max_range: Option<f64>,
     /// What the log may cost to read (its bytes unpacked, each line's).
     pub limits: ReadLimits,
+    /// For a rosbag2 bag: which topics hold the scans and the odometry.
+    pub bag: BagTopics,
 }
 
 /// A log in the form SLAM takes.
@@ -56,6 +59,11 @@ pub struct Recording {
     pub layout: BeamLayout,
     /// (time, pose, ranges) per scan.
     pub scans: Vec<(f64, Pose2, Vec<f32>)>,
+    /// The poses SLAM is measured against, when the log holds them apart from the odometry (a
+    /// bag's ground truth); otherwise the scans' own poses are.
+    pub reference: Option<Vec<Pose2>>,
+    /// Where scans and odometry came from, when the log has several choices (a bag's topics).
+    pub source: Option<String>,
 }
 
 /// `slam.json`.
@@ -63,10 +71,13 @@ pub struct Recording {
 pub struct ReplayReport {
     /// The log read.
     pub log: String,
-    /// `mrmap` or `carmen`.
+    /// `mrmap`, `carmen` or `rosbag2`.
     pub format: &'static str,
     /// The robot replayed.
     pub robot: String,
+    /// For a bag: the topics read (scans, odometry).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub source: Option<String>,
     /// Scans processed.
     pub scans: usize,
     /// Motion-model noise added to the log's poses, as [α1, α2, α3, α4].
@@ -98,13 +109,46 @@ pub struct ReplayReport {
     pub closures: Vec<Closure>,
 }
 
-/// Reads a log of either format.
+/// Reads a log of any format: a rosbag2 bag, an mrmap scan log or a CARMEN log.
 pub fn read_recording(
     path: &Path,
     robot: Option<&str>,
     max_range: Option<f64>,
     limits: ReadLimits,
+    topics: &BagTopics,
 ) -> Result<Recording> {
+    if is_bag(path) {
+        let bag = Bag::open(path, limits)?;
+        let which = BagTopics {
+            robot: robot.map(str::to_string).or_else(|| topics.robot.clone()),
+            ..topics.clone()
+        };
+        let read = read_scans(&bag, &which, max_range)?;
+        if read.uncovered > 0 {
+            eprintln!(
+                "mrmap slam: {}: {} scans of {} fall outside the odometry's time span and were left out",
+                path.display(),
+                read.uncovered,
+                read.scan_topic
+            );
+        }
+        return Ok(Recording {
+            format: "rosbag2",
+            robot: which
+                .robot
+                .unwrap_or_else(|| read.scan_topic.trim_start_matches('/').to_string()),
+            layout: read.layout,
+            source: Some(format!("{} with {}", read.scan_topic, read.odometry_source)),
+            scans: read.scans,
+            reference: read.reference,
+        });
+    }
+    if topics.scan.is_some() || topics.odometry != OdometrySource::Found {
+        return Err(Error::bad_input(
+            path,
+            "--scan, --odom and --tf choose topics of a rosbag2 bag; this is a log",
+        ));
+    }
     let mut input = carmen::open_maybe_gzip_within(path, limits.max_bytes)?;
     let is_mrmap = {
         let head = input
@@ -154,6 +198,8 @@ pub fn read_recording(
                 .filter(|s| s.robot == index)
                 .map(|s| (s.time, s.odometry, s.ranges))
                 .collect(),
+            reference: None,
+            source: None,
         }
     } else {
         if robot.is_some() {
@@ -198,6 +244,8 @@ pub fn read_recording(
                 .into_iter()
                 .map(|s| (s.time, s.laser_pose, s.ranges))
                 .collect(),
+            reference: None,
+            source: None,
         }
     };
     if rec.scans.is_empty() {
@@ -250,12 +298,19 @@ fn slam_picture(
 /// Runs SLAM over `log` and writes `map.yaml` + image, `trajectory.csv` and `slam.json` and
 /// `slam.png` into `opts.out`.
 pub fn replay(log: &Path, opts: &ReplayOptions) -> Result<ReplayReport> {
-    let rec = read_recording(log, opts.robot.as_deref(), opts.max_range, opts.limits)?;
-    let reference: Vec<Pose2> = rec.scans.iter().map(|s| s.1).collect();
+    let rec = read_recording(
+        log,
+        opts.robot.as_deref(),
+        opts.max_range,
+        opts.limits,
+        &opts.bag,
+    )?;
+    let given: Vec<Pose2> = rec.scans.iter().map(|s| s.1).collect();
     let odometry = match &opts.odom_noise {
-        Some(n) => perturb(&reference, n, opts.seed),
-        None => reference.clone(),
+        Some(n) => perturb(&given, n, opts.seed),
+        None => given.clone(),
     };
+    let reference = rec.reference.clone().unwrap_or(given);
     let staged = StagedDir::new(&opts.out, "slam.json")?;
     let started = Instant::now();
     let mut slam = GridSlam::new(opts.slam, rec.layout);
@@ -275,6 +330,7 @@ pub fn replay(log: &Path, opts: &ReplayOptions) -> Result<ReplayReport> {
         log: log.display().to_string(),
         format: rec.format,
         robot: rec.robot.clone(),
+        source: rec.source.clone(),
         scans: rec.scans.len(),
         odom_noise: opts
             .odom_noise

@@ -367,3 +367,41 @@ fn view_checks_its_input_and_without_the_viewer_says_how_to_get_it() {
         assert!(out.stderr.contains("--features viewer"), "{}", out.stderr);
     }
 }
+
+#[cfg(unix)]
+#[test]
+fn a_file_size_limit_crossed_mid_run_is_a_clear_error_and_leaves_nothing() {
+    let env = TestEnv::new();
+    // 300 KiB: classroom-three's 20 s write more than that (its scan log alone), whichever file
+    // crosses it first.
+    for extra in [&[][..], &["--bag", "run.mcap"][..]] {
+        let out = std::process::Command::new("sh")
+            .arg("-c")
+            .arg("ulimit -f 300 && exec \"$0\" \"$@\"")
+            .arg(env!("CARGO_BIN_EXE_mrmap"))
+            .args([
+                "run",
+                "classroom-three",
+                "--duration",
+                "20",
+                "--quiet",
+                "--out",
+                "res",
+            ])
+            .args(extra)
+            .current_dir(env.path())
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{extra:?}: {stderr}");
+        assert!(
+            stderr.contains("cannot write") && stderr.contains("File too large"),
+            "{stderr}"
+        );
+        let left: Vec<String> = std::fs::read_dir(env.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert!(left.is_empty(), "{extra:?} left {left:?}");
+    }
+}

@@ -20,6 +20,7 @@ fn run_builtin(name: &str, out: &Path, duration: Option<f64>) -> Report {
             seed: None,
             duration,
             progress: false,
+            bag: None,
         },
     )
     .unwrap()
@@ -178,6 +179,7 @@ fn teammate_in_map(scenario: Scenario, radius: f64) -> (usize, u64) {
             seed: None,
             duration: Some(40.0),
             progress: false,
+            bag: None,
         },
     )
     .unwrap();

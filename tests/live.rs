@@ -118,8 +118,23 @@ fn saved_maps_appear_all_at_once_and_never_replace_a_stranger() {
         assert!(out.join(f).is_file(), "{f}");
     }
     assert!(!out.join("global.yaml").exists(), "no global map yet");
-    // Saving again replaces the earlier save; a folder of something else is refused.
+    // The session so far as a bag: each scan, and each robot's map at the save.
+    let count = |topic: &str| {
+        let bag = mrmap::ros2::Bag::open(&out.join("run.mcap"), Default::default()).unwrap();
+        bag.topic(topic).map_or(0, |t| t.count)
+    };
+    let scans = c.session().robots()[0].scans();
+    assert!(scans > 0);
+    assert_eq!(count("/robot_0/scan"), scans);
+    assert_eq!(count("/robot_1/map"), 1);
+    // Saving again replaces the earlier save, with the steps since; a folder of something else
+    // is refused.
+    for _ in 0..10 {
+        c.apply(Command::Step).unwrap();
+    }
     c.apply(Command::SaveMaps(out.clone())).unwrap();
+    assert_eq!(count("/robot_0/scan"), c.session().robots()[0].scans());
+    assert!(c.session().robots()[0].scans() > scans);
     let other = dir.path().join("thesis");
     std::fs::create_dir_all(&other).unwrap();
     std::fs::write(other.join("chapter1.tex"), "years of work").unwrap();

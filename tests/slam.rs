@@ -23,6 +23,7 @@ fn classroom_three_robots_track_their_poses_and_map_the_walls() {
             seed: Some(seed),
             duration: None,
             progress: false,
+            bag: None,
         };
         let report = run(scenario, &opts).unwrap();
         for r in &report.robots {
@@ -81,6 +82,7 @@ fn intel_log_with_perturbed_odometry_beats_gmappings_relative_error() {
             slam: SlamOptions::for_logs(),
             max_range: None,
             limits: Default::default(),
+            bag: Default::default(),
         };
         let r = replay(&log, &opts).unwrap();
         let rpe = r.rpe_1m.unwrap();
@@ -123,6 +125,7 @@ fn loop_closure_bounds_the_drift_on_intel_where_the_front_end_alone_breaks() {
                 slam,
                 max_range: None,
                 limits: Default::default(),
+                bag: Default::default(),
             };
             replay(&log, &opts).unwrap()
         };

@@ -244,3 +244,120 @@ fn a_global_map_over_the_size_limit_is_refused_before_anything_opens() {
         "{err}"
     );
 }
+
+// The map panel alone: pan, zoom, refit, and its scale bar.
+mod map_panel {
+    use eframe::egui::{self, Pos2, Rect, Vec2};
+    use egui::{Event, Modifiers, PointerButton};
+    use egui_kittest::Harness;
+    use mrmap::grid::OccupancyGrid;
+    use mrmap::grid::{CellState, GridGeometry};
+    use mrmap::pose::Pose2;
+    use mrmap::view::map_view::{MapView, bar_length};
+
+    /// A 10 × 5 m free map, shown in a 400 × 300 panel; the state is the view and its rectangle.
+    fn map_harness<'a>() -> Harness<'a, (MapView, Rect)> {
+        let g = GridGeometry::new(0.1, Pose2::identity(), 100, 50).unwrap();
+        let grid = OccupancyGrid::from_states(g, &vec![CellState::Free; g.len()]);
+        Harness::builder().with_size([420.0, 320.0]).build_ui_state(
+            move |ui, (view, rect): &mut (MapView, Rect)| {
+                *rect = view
+                    .show(
+                        ui,
+                        Vec2::new(400.0, 300.0),
+                        || grid.geometry().bounds(),
+                        |_, _| {},
+                    )
+                    .rect;
+            },
+            (MapView::default(), Rect::NOTHING),
+        )
+    }
+
+    fn under(view: &MapView, rect: Rect, at: Pos2) -> [f64; 2] {
+        view.frame_point(rect, at)
+    }
+
+    #[test]
+    fn a_drag_pans_a_scroll_zooms_about_the_pointer_and_a_refit_fits() {
+        let mut h = map_harness();
+        h.run_steps(2);
+        let (fitted, rect) = *h.state();
+        assert!((fitted.centre[0] - 5.0).abs() < 1e-9 && (fitted.centre[1] - 2.5).abs() < 1e-9);
+        // 10 m across 400 points, with a margin.
+        assert!(
+            (fitted.scale - 0.95 * 40.0).abs() < 1e-6,
+            "{}",
+            fitted.scale
+        );
+
+        let start = rect.center();
+        let press = |pos: Pos2, pressed: bool| Event::PointerButton {
+            pos,
+            button: PointerButton::Primary,
+            pressed,
+            modifiers: Modifiers::default(),
+        };
+        h.event(Event::PointerMoved(start));
+        h.event(press(start, true));
+        h.step();
+        for k in 1..=10 {
+            h.event(Event::PointerMoved(start + Vec2::new(10.0 * k as f32, 0.0)));
+            h.step();
+        }
+        h.event(press(start + Vec2::new(100.0, 0.0), false));
+        h.step();
+        let (panned, _) = *h.state();
+        // Dragged 100 points right: the view looks 100 points' worth further left (egui keeps
+        // the first few points of a press as a click).
+        let moved = (fitted.centre[0] - panned.centre[0]) * fitted.scale;
+        assert!((90.0..=100.5).contains(&moved), "{moved}");
+        assert!((panned.centre[1] - fitted.centre[1]).abs() < 1e-9);
+
+        let pointer = rect.center() + Vec2::new(60.0, -40.0);
+        h.event(Event::PointerMoved(pointer));
+        h.step();
+        let before = under(&h.state().0, rect, pointer);
+        h.event(Event::MouseWheel {
+            unit: egui::MouseWheelUnit::Point,
+            delta: Vec2::new(0.0, 120.0),
+            phase: egui::TouchPhase::Move,
+            source: egui::MouseWheelSource::Wheel,
+            modifiers: Modifiers::default(),
+        });
+        h.run_steps(60);
+        let (zoomed, _) = *h.state();
+        assert!(
+            zoomed.scale > 1.5 * panned.scale,
+            "{} → {}",
+            panned.scale,
+            zoomed.scale
+        );
+        let after = under(&zoomed, rect, pointer);
+        assert!((before[0] - after[0]).abs() < 1e-6 && (before[1] - after[1]).abs() < 1e-6);
+
+        h.state_mut().0.refit();
+        h.run_steps(1);
+        let (refitted, _) = *h.state();
+        assert!((refitted.scale - fitted.scale).abs() < 1e-9);
+        assert!((refitted.centre[0] - 5.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_scale_bar_is_a_round_length() {
+        for scale in [3.0, 17.0, 38.0, 120.0, 900.0] {
+            let rect = Rect::from_min_size(Pos2::ZERO, Vec2::new(400.0, 300.0));
+            let length = bar_length(rect, scale);
+            let mantissa = length / 10f64.powf(length.log10().floor());
+            assert!(
+                [1.0, 2.0, 5.0].iter().any(|m| (mantissa - m).abs() < 1e-9),
+                "{length}"
+            );
+            let px = length * scale;
+            assert!(
+                (26.0..=67.0).contains(&px),
+                "{length} m is {px} points at {scale}"
+            );
+        }
+    }
+}

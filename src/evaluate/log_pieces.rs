@@ -578,7 +578,8 @@ pub fn build(
     let buildings = logs
         .iter()
         .map(|log| {
-            let recording = read_recording(log, None, None, Default::default())?;
+            let recording =
+                read_recording(log, None, None, Default::default(), &Default::default())?;
             let building = building_of(log);
             // Seeded by the building's name: another log in the folder changes no log's pieces.
             let mut rng =

@@ -176,6 +176,58 @@ impl Drop for StagedDir {
     }
 }
 
+/// A file being written in place of `target`: it becomes `target` on `commit`, and vanishes if
+/// dropped before (a failed run leaves no half-written file).
+#[derive(Debug)]
+pub struct StagedFile {
+    target: PathBuf,
+    staging: PathBuf,
+    committed: bool,
+}
+
+impl StagedFile {
+    /// Starts `target` (its parent folders made), returning the file to write into.
+    pub fn create(target: &Path) -> Result<(Self, std::fs::File)> {
+        if target.is_dir() {
+            return Err(Error::bad_input(target, "is a folder, not a file to write"));
+        }
+        if let Some(parent) = parent_dir(target) {
+            std::fs::create_dir_all(parent).map_err(|e| Error::output(parent, e))?;
+        }
+        sweep_dead_runs(target);
+        let staging = staging_name(target, "tmp");
+        let file = std::fs::File::create(&staging).map_err(|e| Error::output(target, e))?;
+        Ok((
+            Self {
+                target: target.to_path_buf(),
+                staging,
+                committed: false,
+            },
+            file,
+        ))
+    }
+
+    /// The final location.
+    pub fn target(&self) -> &Path {
+        &self.target
+    }
+
+    /// Replaces `target` by the staged file.
+    pub fn commit(mut self) -> Result<()> {
+        std::fs::rename(&self.staging, &self.target).map_err(|e| Error::output(&self.target, e))?;
+        self.committed = true;
+        Ok(())
+    }
+}
+
+impl Drop for StagedFile {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_file(&self.staging);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

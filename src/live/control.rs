@@ -4,6 +4,7 @@
 //! frames, and reads the state back.
 
 use super::LiveSession;
+use super::bag::SessionBag;
 use crate::error::{Error, Result};
 use crate::exchange::{MergerId, Published};
 use crate::grid::{MapServerMap, OccupancyGrid};
@@ -12,6 +13,7 @@ use crate::merge::command::{finest_resolution, merge_maps};
 use crate::merge::temporal::PairState;
 use crate::merge::{AlignOptions, AlignStatus, Alignment, Hypothesis};
 use crate::pose::{Pose2, xy_theta};
+use crate::ros2::bag_writer::BagJournal;
 use crate::sensing::ScanReading;
 use nalgebra::Point2;
 use std::path::{Path, PathBuf};
@@ -41,7 +43,8 @@ pub enum Command {
     },
     /// Merge every robot's current map now, whatever the exchange policy.
     MergeNow,
-    /// Save every robot's map and the global map as map_server maps into a directory.
+    /// Save every robot's map and the global map as map_server maps into a directory, with the
+    /// session so far as a rosbag2 bag (`run.mcap`).
     SaveMaps(PathBuf),
     /// Wall-clock seconds since the last frame: the simulation catches up on them while playing.
     Advance(f64),
@@ -142,6 +145,8 @@ pub struct Controller {
     last_scans: Vec<Option<LastScan>>,
     global: Option<GlobalView>,
     global_version: u64,
+    /// The session so far, for Save's `run.mcap`.
+    bag: SessionBag<BagJournal>,
     events_seen: usize,
     log: Vec<String>,
     message: String,
@@ -152,8 +157,12 @@ impl Controller {
     pub fn new(session: LiveSession) -> Self {
         let n = session.names().len();
         let truth_map = session.world().to_map().to_occupancy();
+        let starts: Vec<Pose2> = session.scenario().robots.iter().map(|r| r.start).collect();
+        let bag = SessionBag::new(BagJournal::default(), session.scenario(), &starts)
+            .expect("a journal takes every message");
         Self {
             session,
+            bag,
             truth_map,
             playing: false,
             speed: 1.0,
@@ -232,6 +241,14 @@ impl Controller {
 
     fn step(&mut self) {
         let done = self.session.step();
+        self.bag
+            .step(
+                self.session.sim().time(),
+                &done,
+                self.session.robots(),
+                self.session.exchange(),
+            )
+            .expect("a journal takes every message");
         for reading in done.readings {
             let (i, pose) = (reading.robot, done.truth_before[reading.robot]);
             self.last_scans[i] = Some(LastScan { pose, reading });
@@ -368,6 +385,20 @@ impl Controller {
         if let Some(g) = &self.global {
             MapServerMap::from_occupancy(&g.map).save(&staged.path("global.yaml")?, None)?;
         }
+        let maps: Vec<Option<&OccupancyGrid>> = self
+            .session
+            .robots()
+            .iter()
+            .map(|r| r.slam().map())
+            .collect();
+        self.bag
+            .clone()
+            .close(
+                self.time(),
+                &maps,
+                self.global.as_ref().map(|g| (&g.map, g.frame_of)),
+            )?
+            .write_bag(&staged.path("run.mcap")?)?;
         write_json(
             &staged.path("view.json")?,
             &serde_json::json!({

@@ -2,6 +2,7 @@
 //! and the map exchange, advanced one simulation step at a time. The headless run and the viewer
 //! both drive it; it writes nothing, so each decides what to record.
 
+pub mod bag;
 pub mod control;
 
 use crate::error::Result;

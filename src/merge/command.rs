@@ -155,9 +155,14 @@ pub fn parse_hint(text: &str) -> Result<(usize, usize, Pose2)> {
     ))
 }
 
-/// Loads and checks one input.
+/// Loads and checks one input: a map_server YAML, or `BAG:TOPIC` (the last OccupancyGrid on TOPIC).
 pub fn load_input(path: &Path, max_cells: usize) -> Result<OccupancyGrid> {
-    let map = MapServerMap::load_within(path, max_cells)?;
+    let map = match crate::ros2::bag_maps::split_bag_topic(path) {
+        Some((bag, topic)) => {
+            crate::ros2::bag_maps::last_map(bag, topic, Default::default(), max_cells)?
+        }
+        None => MapServerMap::load_within(path, max_cells)?,
+    };
     let g = map.geometry;
     if g.width() < 8 || g.height() < 8 {
         return Err(Error::bad_input(

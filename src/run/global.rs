@@ -56,7 +56,7 @@ pub(super) fn write_global(
     starts: &[Pose2],
     truth: &OccupancyGrid,
     resolution: f64,
-) -> Result<(GlobalReport, Vec<MergeLine>)> {
+) -> Result<(GlobalReport, Vec<MergeLine>, OccupancyGrid, usize)> {
     let names: Vec<String> = robots.iter().map(|r| r.name.clone()).collect();
     let (made_by, frame, view, merges) = match exchange.policy() {
         ExchangePolicy::None => {
@@ -128,7 +128,7 @@ pub(super) fn write_global(
         height: g.height(),
         map: score_map(&view.fused, &starts[frame], truth),
     };
-    Ok((global, merges))
+    Ok((global, merges, view.fused, frame))
 }
 
 fn known_cells(map: &OccupancyGrid) -> usize {

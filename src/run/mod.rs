@@ -18,8 +18,10 @@ use crate::io::atomic::{StagedDir, write_file_atomically, write_json};
 use crate::io::scan_log::{self, LogLidar};
 use crate::io::trajectory_csv;
 use crate::live::LiveSession;
+use crate::live::bag::SessionBag;
 use crate::pose::{Pose2, xy_theta};
 use crate::robot::RobotAgent;
+use crate::ros2::BagWriter;
 use crate::scenario::Scenario;
 use crate::score::score_map;
 use crate::sim::Simulation;
@@ -39,6 +41,8 @@ pub struct RunOptions {
     pub duration: Option<f64>,
     /// Draw a progress bar on stderr.
     pub progress: bool,
+    /// Also record the run as a rosbag2 MCAP bag here.
+    pub bag: Option<PathBuf>,
 }
 
 /// Runs `scenario` to its end and writes its outputs; returns the report.
@@ -113,6 +117,14 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
     let truth = session.world().to_map();
     let truth_grid = truth.to_occupancy();
     let mut recorder = Recorder::new(&names, &starts, &truth_grid, pictures.clone());
+    let mut bag = match &opts.bag {
+        Some(path) => Some(SessionBag::new(
+            BagWriter::create(path)?,
+            &scenario,
+            &starts,
+        )?),
+        None => None,
+    };
     // True and odometry poses at each scan, in the robot's map frame (its start pose).
     let mut truth_at_scans: Vec<Vec<Pose2>> = vec![Vec::new(); names.len()];
     let mut odometry_at_scans: Vec<Vec<Pose2>> = vec![Vec::new(); names.len()];
@@ -136,6 +148,14 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         write_truth_rows(&mut traj, session.sim()).map_err(io_err(&traj_path))?;
         for p in &done.published {
             recorder.record(&session.exchange().merger_name(p.by), p)?;
+        }
+        if let Some(bag) = bag.as_mut() {
+            bag.step(
+                session.sim().time(),
+                &done,
+                session.robots(),
+                session.exchange(),
+            )?;
         }
         if step % 64 == 0 {
             bar.set_position(step);
@@ -190,7 +210,7 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         &true_paths,
     )?;
     let merged_maps = global::write_merged_maps(&staged, exchange, robots, &names)?;
-    let (global, merges) = global::write_global(
+    let (global, merges, global_map, global_frame) = global::write_global(
         &staged,
         exchange,
         robots,
@@ -278,6 +298,11 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         exchange: exchange_report,
     };
     write_json(&staged.path("report.json")?, &report)?;
+    if let Some(bag) = bag {
+        let maps: Vec<Option<&OccupancyGrid>> = robot_maps.iter().map(Some).collect();
+        bag.close(sim_seconds, &maps, Some((&global_map, global_frame)))?
+            .finish()?;
+    }
     staged.commit()?;
     Ok(report)
 }

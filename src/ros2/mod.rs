@@ -1,0 +1,17 @@
+//! ROS 2 interop without a ROS installation: CDR, the messages mrmap reads and writes, and
+//! rosbag2 bags in (MCAP and SQLite3) and out (MCAP).
+
+pub mod bag;
+pub mod bag_maps;
+pub mod bag_scans;
+pub mod bag_writer;
+pub mod cdr;
+pub mod msgs;
+
+pub use bag::{Bag, Topic, is_bag};
+pub use bag_scans::{BagScans, BagTopics, OdometrySource, read_scans};
+pub use bag_writer::{BagWriter, Qos};
+pub use msgs::{
+    Clock, Header, LaserScan, OccupancyGridMsg, Odometry, Pose3, RosMessage, TfMessage, Time,
+    TransformStamped,
+};
