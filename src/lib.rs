@@ -8,6 +8,8 @@
 pub mod error;
 pub mod evaluate;
 pub mod exchange;
+#[doc(hidden)]
+pub mod fuzzing;
 pub mod grid;
 pub mod io;
 pub mod live;

@@ -352,6 +352,12 @@ fn yaml_number(v: &Yaml) -> Option<f64> {
     }
 }
 
+/// Checks a map's YAML metadata as [`MapServerMap::load`] reads it (keys, numbers, thresholds),
+/// without opening its image; `path` names it in errors.
+pub fn check_yaml(path: &Path, text: &str) -> Result<()> {
+    parse_yaml(path, text).map(|_| ())
+}
+
 fn parse_yaml(path: &Path, text: &str) -> Result<Meta> {
     let bad = |m: String| Error::bad_input(path, m);
     let docs = YamlLoader::load_from_str(text).map_err(|e| bad(format!("not valid YAML: {e}")))?;
@@ -488,18 +494,24 @@ fn header_dimensions(bytes: &[u8]) -> Option<(usize, usize)> {
 pub fn read_gray_image_within(path: &Path, max_cells: usize) -> Result<GrayImage> {
     let bytes = std::fs::read(path)
         .map_err(|e| Error::bad_input(path, format!("cannot read image: {e}")))?;
+    decode_gray_image_within(path, &bytes, max_cells)
+}
+
+/// [`decode_gray_image`], refusing an image of more than `max_cells` pixels from its header,
+/// before decoding it.
+pub fn decode_gray_image_within(path: &Path, bytes: &[u8], max_cells: usize) -> Result<GrayImage> {
     let over = |w: usize, h: usize| {
         Error::bad_input(
             path,
             format!("{w} × {h} pixels is over the limit of {max_cells}"),
         )
     };
-    if let Some((w, h)) = header_dimensions(&bytes)
+    if let Some((w, h)) = header_dimensions(bytes)
         && w.saturating_mul(h) > max_cells
     {
         return Err(over(w, h));
     }
-    let image = decode_gray_image(path, &bytes)?;
+    let image = decode_gray_image(path, bytes)?;
     if image.width.saturating_mul(image.height) > max_cells {
         return Err(over(image.width, image.height));
     }

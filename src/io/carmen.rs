@@ -11,7 +11,7 @@
 use super::limits::{Capped, ReadLimits, lines_within};
 use crate::error::{Error, Result};
 use crate::pose::{Pose2, pose};
-use std::io::{BufRead, Read};
+use std::io::BufRead;
 use std::path::Path;
 
 /// How far a laser line's time may go back before the log is refused (s).
@@ -54,21 +54,26 @@ pub fn open_maybe_gzip(path: &Path) -> Result<Box<dyn BufRead>> {
 /// [`open_maybe_gzip`], failing at a read once more than `max_bytes` have come out (of the file,
 /// or of the decompressor: a small gzip file can expand without end).
 pub fn open_maybe_gzip_within(path: &Path, max_bytes: u64) -> Result<Box<dyn BufRead>> {
-    let mut file = std::fs::File::open(path)
-        .map_err(|e| Error::bad_input(path, format!("cannot read: {e}")))?;
-    let mut magic = [0u8; 2];
-    let n = file
-        .read(&mut magic)
-        .map_err(|e| Error::bad_input(path, format!("cannot read: {e}")))?;
     let file = std::fs::File::open(path)
         .map_err(|e| Error::bad_input(path, format!("cannot read: {e}")))?;
-    Ok(if n == 2 && magic == [0x1f, 0x8b] {
+    maybe_gunzip(std::io::BufReader::new(file), max_bytes)
+        .map_err(|e| Error::bad_input(path, format!("cannot read: {e}")))
+}
+
+/// `input`, unzipped when it starts with the gzip magic number, failing at a read once more than
+/// `max_bytes` have come out.
+pub fn maybe_gunzip<'a>(
+    mut input: impl BufRead + 'a,
+    max_bytes: u64,
+) -> std::io::Result<Box<dyn BufRead + 'a>> {
+    let gzip = input.fill_buf()?.starts_with(&[0x1f, 0x8b]);
+    Ok(if gzip {
         Box::new(std::io::BufReader::new(Capped::new(
-            flate2::read::MultiGzDecoder::new(file),
+            flate2::bufread::MultiGzDecoder::new(input),
             max_bytes,
         )))
     } else {
-        Box::new(std::io::BufReader::new(Capped::new(file, max_bytes)))
+        Box::new(std::io::BufReader::new(Capped::new(input, max_bytes)))
     })
 }
 

@@ -243,16 +243,45 @@ fn read_mcap(
     limits: ReadLimits,
     topics: &[&str],
     visit: &mut Visit<'_>,
-    mut listing: Option<&mut Vec<Topic>>,
+    listing: Option<&mut Vec<Topic>>,
 ) -> Result<()> {
-    use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
     let bad = |what: String| Error::bad_input(path, what);
     let mut file = std::fs::File::open(path).map_err(|e| bad(format!("cannot read: {e}")))?;
-    // No record is longer than the file: a corrupt length is refused at once, not read for.
     let size = file
         .metadata()
         .map_err(|e| bad(format!("cannot read: {e}")))?
         .len();
+    read_mcap_from(path, &mut file, size, limits, topics, visit, listing)
+}
+
+/// The topics of an MCAP file held in memory, every record read as [`Bag::open`] reads them;
+/// `path` names it in errors.
+pub fn mcap_topics(path: &Path, bytes: &[u8], limits: ReadLimits) -> Result<Vec<Topic>> {
+    let mut topics = Vec::new();
+    read_mcap_from(
+        path,
+        &mut std::io::Cursor::new(bytes),
+        bytes.len() as u64,
+        limits,
+        &[],
+        &mut |_, _, _| Ok(()),
+        Some(&mut topics),
+    )?;
+    Ok(topics)
+}
+
+fn read_mcap_from(
+    path: &Path,
+    source: &mut dyn Read,
+    size: u64,
+    limits: ReadLimits,
+    topics: &[&str],
+    visit: &mut Visit<'_>,
+    mut listing: Option<&mut Vec<Topic>>,
+) -> Result<()> {
+    use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+    let bad = |what: String| Error::bad_input(path, what);
+    // No record is longer than the file: a corrupt length is refused at once, not read for.
     let record_limit = usize::try_from(size.min(limits.max_bytes)).unwrap_or(usize::MAX);
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
@@ -285,7 +314,7 @@ fn read_mcap(
         // Read in bounded pieces: the reader asks for a whole record at once, and a length field
         // is only as true as the file.
         let buf = reader.insert(want.min(1 << 20));
-        let n = file
+        let n = source
             .read(buf)
             .map_err(|e| bad(format!("cannot read: {e}")))?;
         reader.notify_read(n);

@@ -165,17 +165,18 @@ fn strip_slash(frame: &str) -> String {
     frame.trim_start_matches('/').to_string()
 }
 
-/// The laser's pose in `base`, walking up the static tree from `laser`; the frame reached when
-/// `base` is not met (or `laser` itself, with no static parent) and the pose in it.
-fn mount_in(
+/// Walks up the static tree from `laser` until `stop` says a frame is the one sought (or no
+/// static parent is left): that frame, and the laser's pose in it.
+fn walk_up(
     statics: &HashMap<String, (String, Pose2)>,
     laser: &str,
-    base: Option<&str>,
+    stop: impl Fn(&str) -> bool,
 ) -> (String, Pose2) {
     let mut frame = laser.to_string();
     let mut pose_in_frame = Pose2::identity();
+    // A static tree deeper than this is a cycle.
     for _ in 0..64 {
-        if Some(frame.as_str()) == base {
+        if stop(&frame) {
             break;
         }
         let Some((parent, child_in_parent)) = statics.get(&frame) else {
@@ -187,125 +188,120 @@ fn mount_in(
     (frame, pose_in_frame)
 }
 
-/// Reads the scans of `bag` with their odometry.
-pub fn read_scans(bag: &Bag, which: &BagTopics, max_range: Option<f64>) -> Result<BagScans> {
-    let robot_topic = |leaf: &str| which.robot.as_ref().map(|r| format!("/{r}/{leaf}"));
-    let scan_named = which.scan.clone().or_else(|| robot_topic("scan"));
-    let scan_topic = choose_topic(bag, scan_named.as_deref(), LaserScan::TYPE, "--scan")?;
-    if bag.topic(&scan_topic).is_some_and(|t| t.count == 0) {
-        return Err(Error::bad_input(
-            bag.path(),
-            format!("topic {scan_topic}: no messages, nothing to map"),
-        ));
+fn bad(bag: &Bag, what: String) -> Error {
+    Error::bad_input(bag.path(), what)
+}
+
+/// The odometry topic, or `None` for `/tf`.
+fn odometry_topic(bag: &Bag, which: &BagTopics) -> Result<Option<String>> {
+    let named = match &which.odometry {
+        OdometrySource::Topic(t) => Some(t.clone()),
+        OdometrySource::Tf => return Ok(None),
+        OdometrySource::Found => which.robot.as_ref().map(|r| format!("/{r}/odom")),
+    };
+    if let Some(t) = named {
+        return choose_topic(bag, Some(&t), Odometry::TYPE, "--odom").map(Some);
     }
-    let odometry = match &which.odometry {
-        OdometrySource::Topic(t) => Some(choose_topic(bag, Some(t), Odometry::TYPE, "--odom")?),
-        OdometrySource::Tf => None,
-        OdometrySource::Found => match robot_topic("odom") {
-            Some(t) => Some(choose_topic(bag, Some(&t), Odometry::TYPE, "--odom")?),
-            None => {
-                let found: Vec<_> = bag
-                    .topics_of_type(Odometry::TYPE)
-                    .into_iter()
-                    .filter(|t| !t.name.contains("ground_truth"))
-                    .collect();
-                match found.as_slice() {
-                    [one] => Some(one.name.clone()),
-                    [] if bag.topic("/tf").is_some() => None,
-                    [] => {
-                        return Err(Error::bad_input(
-                            bag.path(),
-                            format!(
-                                "no odometry: no {} topic and no /tf; {}",
-                                Odometry::TYPE,
-                                listing(bag)
-                            ),
-                        ));
-                    }
-                    many => {
-                        return Err(Error::bad_input(
-                            bag.path(),
-                            format!(
-                                "{} odometry topics ({}): choose one with --odom, or --tf",
-                                many.len(),
-                                names_of(many)
-                            ),
-                        ));
-                    }
-                }
-            }
-        },
-    };
-    let truth_topic = match robot_topic("ground_truth") {
-        Some(t) => bag
-            .topic(&t)
-            .filter(|t| t.type_name == Odometry::TYPE)
-            .map(|t| t.name.clone()),
-        None => {
-            let found: Vec<_> = bag
-                .topics_of_type(Odometry::TYPE)
-                .into_iter()
-                .filter(|t| t.name.contains("ground_truth"))
-                .collect();
-            (found.len() == 1).then(|| found[0].name.clone())
-        }
-    };
-    if odometry.is_none()
-        && bag
-            .topic("/tf")
-            .is_none_or(|t| t.type_name != TfMessage::TYPE)
-    {
-        return Err(Error::bad_input(
-            bag.path(),
+    let found: Vec<_> = bag
+        .topics_of_type(Odometry::TYPE)
+        .into_iter()
+        .filter(|t| !t.name.contains("ground_truth"))
+        .collect();
+    match found.as_slice() {
+        [one] => Ok(Some(one.name.clone())),
+        [] if bag.topic("/tf").is_some() => Ok(None),
+        [] => Err(bad(
+            bag,
             format!(
-                "--tf: no /tf topic of type {}; {}",
-                TfMessage::TYPE,
+                "no odometry: no {} topic and no /tf; {}",
+                Odometry::TYPE,
                 listing(bag)
             ),
-        ));
+        )),
+        many => Err(bad(
+            bag,
+            format!(
+                "{} odometry topics ({}): choose one with --odom, or --tf",
+                many.len(),
+                names_of(many)
+            ),
+        )),
     }
+}
 
-    // One pass over the scans, the odometry and the truth.
-    let mut wanted: Vec<&str> = vec![scan_topic.as_str()];
-    if let Some(t) = &odometry {
-        wanted.push(t);
-    } else {
-        wanted.push("/tf");
+/// The ground truth's topic, if the bag has one: `/<robot>/ground_truth`, or the only Odometry
+/// topic named `…ground_truth…`.
+fn truth_topic(bag: &Bag, which: &BagTopics) -> Option<String> {
+    let truths: Vec<&str> = match &which.robot {
+        Some(r) => {
+            let name = format!("/{r}/ground_truth");
+            return bag
+                .topic(&name)
+                .filter(|t| t.type_name == Odometry::TYPE)
+                .map(|t| t.name.clone());
+        }
+        None => bag
+            .topics_of_type(Odometry::TYPE)
+            .into_iter()
+            .filter(|t| t.name.contains("ground_truth"))
+            .map(|t| t.name.as_str())
+            .collect(),
+    };
+    match truths.as_slice() {
+        [one] => Some(one.to_string()),
+        _ => None,
     }
-    if let Some(t) = &truth_topic {
-        wanted.push(t);
-    }
-    let mut scans: Vec<(f64, LaserScan)> = Vec::new();
-    let mut odom_track: Vec<Stamped> = Vec::new();
-    let mut truth_track: Vec<Stamped> = Vec::new();
-    let mut odom_child: Option<String> = None;
-    // With --tf: every dynamic transform, child → [(time, parent, pose)].
-    let mut dynamic: HashMap<String, Vec<(f64, String, Pose2)>> = HashMap::new();
+}
+
+/// What one pass over the chosen topics gathered.
+#[derive(Default)]
+struct Tracks {
+    scans: Vec<(f64, LaserScan)>,
+    odometry: Vec<Stamped>,
+    truth: Vec<Stamped>,
+    /// The Odometry messages' child frame (the base the laser is mounted on).
+    odometry_child: Option<String>,
+    /// `/tf`'s transforms: child → [(time, parent, pose)].
+    dynamic: HashMap<String, Vec<(f64, String, Pose2)>>,
+}
+
+fn read_tracks(
+    bag: &Bag,
+    scan: &str,
+    odometry: Option<&str>,
+    truth: Option<&str>,
+) -> Result<Tracks> {
+    let mut wanted = vec![scan, odometry.unwrap_or("/tf")];
+    wanted.extend(truth);
+    let mut tracks = Tracks::default();
     let mut counts: HashMap<String, usize> = HashMap::new();
     bag.read(&wanted, &mut |topic, _, bytes| {
         let index = counts.entry(topic.to_string()).or_default();
         let k = *index;
         *index += 1;
-        if topic == scan_topic {
-            let scan: LaserScan = decode(bag, topic, k, bytes)?;
-            scans.push((scan.header.stamp.seconds(), scan));
-        } else if Some(topic) == odometry.as_deref() {
+        if topic == scan {
+            let m: LaserScan = decode(bag, topic, k, bytes)?;
+            tracks.scans.push((m.header.stamp.seconds(), m));
+        } else if Some(topic) == odometry {
             let m: Odometry = decode(bag, topic, k, bytes)?;
-            odom_child.get_or_insert_with(|| strip_slash(&m.child_frame_id));
-            odom_track.push(Stamped {
+            tracks
+                .odometry_child
+                .get_or_insert_with(|| strip_slash(&m.child_frame_id));
+            tracks.odometry.push(Stamped {
                 time: m.header.stamp.seconds(),
                 pose: m.pose.planar(),
             });
-        } else if Some(topic) == truth_topic.as_deref() {
+        } else if Some(topic) == truth {
             let m: Odometry = decode(bag, topic, k, bytes)?;
-            truth_track.push(Stamped {
+            tracks.truth.push(Stamped {
                 time: m.header.stamp.seconds(),
                 pose: m.pose.planar(),
             });
-        } else if topic == "/tf" {
+        } else {
             let m: TfMessage = decode(bag, topic, k, bytes)?;
             for t in m.transforms {
-                dynamic
+                tracks
+                    .dynamic
                     .entry(strip_slash(&t.child_frame_id))
                     .or_default()
                     .push((
@@ -317,115 +313,137 @@ pub fn read_scans(bag: &Bag, which: &BagTopics, max_range: Option<f64>) -> Resul
         }
         Ok(())
     })?;
-    let Some((_, first)) = scans.first() else {
-        return Err(Error::bad_input(
-            bag.path(),
-            format!("topic {scan_topic}: no messages, nothing to map"),
+    Ok(tracks)
+}
+
+/// The laser's mount on the moving base, and (with `/tf`) the base's track: the first frame up
+/// the static tree from the laser that `/tf` moves, relative to its parent there.
+fn mount_and_base(
+    bag: &Bag,
+    tracks: &mut Tracks,
+    odometry: Option<&str>,
+    laser_frame: &str,
+) -> Result<(Pose2, String)> {
+    let statics = static_transforms(bag)?;
+    if let Some(topic) = odometry {
+        let base = tracks.odometry_child.clone();
+        let (_, mount) = walk_up(&statics, laser_frame, |f| Some(f) == base.as_deref());
+        return Ok((mount, topic.to_string()));
+    }
+    let (base, mount) = walk_up(&statics, laser_frame, |f| tracks.dynamic.contains_key(f));
+    let Some(moves) = tracks.dynamic.get(&base) else {
+        return Err(bad(
+            bag,
+            format!(
+                "--tf: no transform in /tf moves the laser's frame `{laser_frame}` or a frame above it in /tf_static"
+            ),
         ));
     };
-    let laser_frame = strip_slash(&first.header.frame_id);
-    let statics = static_transforms(bag)?;
-    let (mount, odometry_source) = match &odometry {
-        Some(topic) => {
-            let (_, mount) = mount_in(&statics, &laser_frame, odom_child.as_deref());
-            (mount, topic.clone())
-        }
-        None => {
-            // The base is the first frame up the static tree from the laser that /tf moves.
-            let mut frame = laser_frame.clone();
-            let mut mount = Pose2::identity();
-            for _ in 0..64 {
-                if dynamic.contains_key(&frame) {
-                    break;
-                }
-                let Some((parent, child_in_parent)) = statics.get(&frame) else {
-                    break;
-                };
-                mount = child_in_parent * mount;
-                frame = parent.clone();
-            }
-            let Some(moves) = dynamic.get(&frame) else {
-                return Err(Error::bad_input(
-                    bag.path(),
-                    format!(
-                        "--tf: no transform in /tf moves the laser's frame `{laser_frame}` or a frame above it in /tf_static"
-                    ),
-                ));
-            };
-            let parent = moves[0].1.clone();
-            odom_track = moves
-                .iter()
-                .filter(|(_, p, _)| *p == parent)
-                .map(|&(time, _, pose)| Stamped { time, pose })
-                .collect();
-            (mount, format!("/tf ({parent} → {frame})"))
-        }
+    let parent = moves[0].1.clone();
+    tracks.odometry = moves
+        .iter()
+        .filter(|(_, p, _)| *p == parent)
+        .map(|&(time, _, pose)| Stamped { time, pose })
+        .collect();
+    Ok((mount, format!("/tf ({parent} → {base})")))
+}
+
+/// Reads the scans of `bag` with their odometry.
+pub fn read_scans(bag: &Bag, which: &BagTopics, max_range: Option<f64>) -> Result<BagScans> {
+    let scan_named = which
+        .scan
+        .clone()
+        .or_else(|| which.robot.as_ref().map(|r| format!("/{r}/scan")));
+    let scan_topic = choose_topic(bag, scan_named.as_deref(), LaserScan::TYPE, "--scan")?;
+    let no_scans = || {
+        bad(
+            bag,
+            format!("topic {scan_topic}: no messages, nothing to map"),
+        )
     };
-    odom_track.sort_by(|a, b| a.time.total_cmp(&b.time));
-    truth_track.sort_by(|a, b| a.time.total_cmp(&b.time));
-    if odom_track.is_empty() {
-        return Err(Error::bad_input(
-            bag.path(),
-            format!("{odometry_source}: no odometry messages"),
+    if bag.topic(&scan_topic).is_some_and(|t| t.count == 0) {
+        return Err(no_scans());
+    }
+    let odometry = odometry_topic(bag, which)?;
+    if odometry.is_none()
+        && bag
+            .topic("/tf")
+            .is_none_or(|t| t.type_name != TfMessage::TYPE)
+    {
+        return Err(bad(
+            bag,
+            format!(
+                "--tf: no /tf topic of type {}; {}",
+                TfMessage::TYPE,
+                listing(bag)
+            ),
         ));
     }
-
+    let truth = truth_topic(bag, which);
+    let mut tracks = read_tracks(bag, &scan_topic, odometry.as_deref(), truth.as_deref())?;
+    let Some((_, first)) = tracks.scans.first() else {
+        return Err(no_scans());
+    };
+    let laser_frame = strip_slash(&first.header.frame_id);
     let (min_angle, increment, beams) = (
         first.angle_min as f64,
         first.angle_increment as f64,
         first.ranges.len(),
     );
+    let range_max = first.range_max as f64;
+    let (mount, odometry_source) =
+        mount_and_base(bag, &mut tracks, odometry.as_deref(), &laser_frame)?;
+    tracks.odometry.sort_by(|a, b| a.time.total_cmp(&b.time));
+    tracks.truth.sort_by(|a, b| a.time.total_cmp(&b.time));
+    if tracks.odometry.is_empty() {
+        return Err(bad(bag, format!("{odometry_source}: no odometry messages")));
+    }
     let layout = BeamLayout {
         mount,
-        ..BeamLayout::centred(
-            min_angle,
-            increment,
-            max_range.unwrap_or(first.range_max as f64),
-        )
+        ..BeamLayout::centred(min_angle, increment, max_range.unwrap_or(range_max))
     };
-    let mut out = Vec::with_capacity(scans.len());
-    let mut truth = Vec::new();
+
+    let mut scans = Vec::with_capacity(tracks.scans.len());
+    let mut truth_at_scans = Vec::new();
     let mut uncovered = 0;
-    for (k, (time, scan)) in scans.into_iter().enumerate() {
+    for (k, (time, scan)) in std::mem::take(&mut tracks.scans).into_iter().enumerate() {
         check_scan(bag, &scan_topic, k, &scan, (min_angle, increment, beams))?;
-        let Some(at) = interpolate(&odom_track, time) else {
+        let Some(at) = interpolate(&tracks.odometry, time) else {
             uncovered += 1;
             continue;
         };
-        if !truth_track.is_empty() {
-            match interpolate(&truth_track, time) {
-                Some(t) => truth.push(t),
-                None => {
-                    uncovered += 1;
-                    continue;
-                }
-            }
+        let true_at = interpolate(&tracks.truth, time);
+        if !tracks.truth.is_empty() && true_at.is_none() {
+            uncovered += 1;
+            continue;
         }
+        truth_at_scans.extend(true_at);
         let min = scan.range_min;
         let ranges = scan
             .ranges
             .into_iter()
             .map(|r| if r < min { f32::NAN } else { r })
             .collect();
-        out.push((time, at, ranges));
+        scans.push((time, at, ranges));
     }
-    if out.is_empty() {
-        return Err(Error::bad_input(
-            bag.path(),
+    if scans.is_empty() {
+        return Err(bad(
+            bag,
             format!(
                 "topic {scan_topic}: no scan falls within the odometry's time span ({odometry_source})"
             ),
         ));
     }
-    let reference = (!truth.is_empty()).then(|| {
-        let place = out[0].1 * truth[0].inverse();
-        truth.iter().map(|t| place * t).collect()
+    // The truth placed so that its first pose is the first odometry pose: the SLAM's frame.
+    let reference = (!truth_at_scans.is_empty()).then(|| {
+        let place = scans[0].1 * truth_at_scans[0].inverse();
+        truth_at_scans.iter().map(|t| place * t).collect()
     });
     Ok(BagScans {
         scan_topic,
         odometry_source,
         layout,
-        scans: out,
+        scans,
         reference,
         uncovered,
     })

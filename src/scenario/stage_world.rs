@@ -75,6 +75,12 @@ pub fn convert(path: &Path) -> Result<Conversion> {
     Converter::new(path).convert(&world)
 }
 
+/// Converts worldfile text; `path` names it in errors and anchors its includes and bitmaps.
+pub fn convert_text(path: &Path, text: &str) -> Result<Conversion> {
+    let world = Worldfile::parse(path, text)?;
+    Converter::new(path).convert(&world)
+}
+
 /// The scenario of a worldfile, with `sidecar` (a partial scenario TOML) applied over it; the
 /// sidecar defaults to `X.toml` beside `X.world` when that exists.
 pub fn load(path: &Path, sidecar: Option<&Path>) -> Result<(Scenario, Conversion)> {
