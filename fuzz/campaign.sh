@@ -3,10 +3,13 @@
 # (default 1 000 000), with libFuzzer's limits set to the issue's: a run over 1 s is a hang, over
 # 1 GiB of memory an out-of-memory. Seeds: fuzz/corpus/<target>/ (committed), the regressions,
 # and pieces of ../shared/data (copied into fuzz/work/, never committed). Prints one line per
-# target (executions, seconds, findings) and writes them to fuzz/work/report.txt; findings are in
-# fuzz/artifacts/<target>/. Needs the nightly toolchain; installs cargo-fuzz if missing.
+# target (executions, seconds, findings) and appends them to fuzz/work/report.txt; findings are
+# in fuzz/artifacts/<target>/. Needs the nightly toolchain; installs cargo-fuzz if missing.
+# MAX_SECONDS=N stops each target after N seconds if RUNS are not done by then. Two campaigns on
+# different targets may run at once (one per core).
 #
 #   fuzz/campaign.sh [RUNS] [TARGET…]
+#   MAX_SECONDS=300 fuzz/campaign.sh 1000000 map_yaml map_image
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 cd "$here"
@@ -33,7 +36,8 @@ seed() {
     carmen_log)
       for log in "$shared"/laser/*.log.gz; do
         name="$(basename "$log" .log.gz)"
-        zcat "$log" | head -n 40 > "$dir/$name.log"
+        # head closes the pipe early: zcat's SIGPIPE is expected here.
+        { zcat "$log" | head -n 40 > "$dir/$name.log"; } || true
         gzip -c "$dir/$name.log" > "$dir/$name.log.gz"
       done ;;
     stage_world) cp "$shared"/stage-worlds/*.world "$shared"/stage-worlds/*.inc "$dir"/ ;;
@@ -42,19 +46,23 @@ seed() {
 }
 
 mkdir -p work
-: > work/report.txt
+max_time=()
+[ -n "${MAX_SECONDS:-}" ] && max_time=(-max_total_time="$MAX_SECONDS")
 for t in "${targets[@]}"; do
   seed "$t"
   log="work/$t.log"
   start=$(date +%s)
   set +e
   cargo +nightly fuzz run "$t" "work/corpus/$t" -- \
-    -runs="$runs" -timeout=1 -rss_limit_mb=1024 -max_len=65536 -print_final_stats=1 >"$log" 2>&1
+    -runs="$runs" "${max_time[@]}" -timeout=1 -rss_limit_mb=1024 -max_len=65536 \
+    -print_final_stats=1 >"$log" 2>&1
   status=$?
   set -e
   took=$(( $(date +%s) - start ))
-  done_runs=$(grep -o 'Done [0-9]* runs' "$log" | grep -o '[0-9]*' | tail -1)
+  done_runs=$(grep -o 'Done [0-9]* runs' "$log" | grep -o '[0-9]*' | tail -1 || true)
+  # Stopped by the time limit, libFuzzer reports its count in the final stats instead.
+  [ -n "$done_runs" ] || done_runs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' | tail -1 || true)
   found=$(ls "artifacts/$t" 2>/dev/null | wc -l)
-  line="$t: ${done_runs:-?} executions in ${took} s, exit ${status}, findings ${found}"
+  line="$(date -u +%FT%TZ) $t: ${done_runs:-?} executions in ${took} s, exit ${status}, findings ${found}"
   echo "$line" | tee -a work/report.txt
 done

@@ -296,17 +296,29 @@ fn read_mcap_from(
             Some(Err(e)) => return Err(bad(format!("not a readable MCAP file: {e}"))),
             Some(Ok(LinearReadEvent::ReadRequest(n))) => n,
             Some(Ok(LinearReadEvent::Record { data, opcode })) => {
-                let record = mcap::parse_record(opcode, data)
+                let record = parse_needed(opcode, data)
                     .map_err(|e| bad(format!("a corrupt MCAP record: {e}")))?;
-                if let mcap::records::Record::Chunk { header, data } = record {
-                    unpack_chunk(path, limits, &header, &data, &mut unpacked)?;
-                    for_each_inner_record(path, &unpacked, &mut |op, body| {
-                        let inner = mcap::parse_record(op, body)
-                            .map_err(|e| bad(format!("a corrupt record in a chunk: {e}")))?;
-                        on_mcap_record(path, inner, &mut declared, topics, visit, &mut listing)
-                    })?;
-                } else {
-                    on_mcap_record(path, record, &mut declared, topics, visit, &mut listing)?;
+                match record {
+                    Some(mcap::records::Record::Chunk { header, data }) => {
+                        unpack_chunk(path, limits, &header, &data, &mut unpacked)?;
+                        for_each_inner_record(path, &unpacked, &mut |op, body| {
+                            let inner = parse_needed(op, body)
+                                .map_err(|e| bad(format!("a corrupt record in a chunk: {e}")))?;
+                            match inner {
+                                Some(r) => on_mcap_record(
+                                    path,
+                                    r,
+                                    &mut declared,
+                                    topics,
+                                    visit,
+                                    &mut listing,
+                                ),
+                                None => Ok(()),
+                            }
+                        })?;
+                    }
+                    Some(r) => on_mcap_record(path, r, &mut declared, topics, visit, &mut listing)?,
+                    None => {}
                 }
                 continue;
             }
@@ -320,6 +332,49 @@ fn read_mcap_from(
         reader.notify_read(n);
     }
     Ok(())
+}
+
+/// The records a reader needs (schemas, channels, messages, chunks), parsed once every length
+/// inside them is known to fit in the record: the `mcap` crate reserves what a string's length
+/// says before reading it, so a 4 GiB length in a 26-byte header (found by fuzzing) would cost
+/// 4 GiB. Other records are not parsed.
+fn parse_needed(opcode: u8, body: &[u8]) -> Result<Option<mcap::records::Record<'_>>, String> {
+    use mcap::records::op;
+    // (fixed bytes before each length-prefixed field, is the field a string map) in order.
+    let layout: &[(usize, bool)] = match opcode {
+        op::SCHEMA => &[(2, false), (0, false), (0, false)],
+        op::CHANNEL => &[(4, false), (0, false), (0, true)],
+        op::CHUNK => &[(28, false)],
+        op::MESSAGE => &[],
+        _ => return Ok(None),
+    };
+    let mut at = 0usize;
+    let length = |at: usize| -> Option<usize> {
+        let b = body.get(at..at + 4)?;
+        Some(u32::from_le_bytes(b.try_into().ok()?) as usize)
+    };
+    for &(fixed, is_map) in layout {
+        at += fixed;
+        let n = length(at).ok_or("a record ends inside a length")?;
+        at += 4;
+        let end = at.checked_add(n).filter(|&e| e <= body.len());
+        let end = end.ok_or(format!("a length of {n} bytes runs past its record"))?;
+        if is_map {
+            // Key and value strings, each length-prefixed, inside the map's bytes.
+            let mut k = at;
+            while k < end {
+                let n = length(k).ok_or("a map ends inside a length")?;
+                k = (k + 4)
+                    .checked_add(n)
+                    .filter(|&e| e <= end)
+                    .ok_or(format!("a map entry of {n} bytes runs past its map"))?;
+            }
+        }
+        at = end;
+    }
+    mcap::parse_record(opcode, body)
+        .map(Some)
+        .map_err(|e| e.to_string())
 }
 
 fn unpack_chunk(
@@ -625,6 +680,35 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_length_past_its_record_is_refused_before_the_crate_reserves_it() {
+        use mcap::records::op;
+        // A channel: id, schema id, then the topic's length: 4 GiB in a record of 16 bytes.
+        let mut channel = vec![1, 0, 0, 0];
+        channel.extend_from_slice(&u32::MAX.to_le_bytes());
+        channel.extend_from_slice(b"/scanxxx");
+        let err = parse_needed(op::CHANNEL, &channel).unwrap_err();
+        assert!(
+            err.contains("4294967295 bytes runs past its record"),
+            "{err}"
+        );
+        // A map entry's length inside a map that fits.
+        let mut channel = vec![1, 0, 0, 0];
+        for s in ["/scan", "cdr"] {
+            channel.extend_from_slice(&(s.len() as u32).to_le_bytes());
+            channel.extend_from_slice(s.as_bytes());
+        }
+        channel.extend_from_slice(&8u32.to_le_bytes());
+        channel.extend_from_slice(&u32::MAX.to_le_bytes());
+        channel.extend_from_slice(b"abcd");
+        let err = parse_needed(op::CHANNEL, &channel).unwrap_err();
+        assert!(err.contains("runs past its map"), "{err}");
+        // Records a reader does not need are not parsed at all (the header the fuzzer bent).
+        let mut header = Vec::new();
+        header.extend_from_slice(&u32::MAX.to_le_bytes());
+        assert!(parse_needed(op::HEADER, &header).unwrap().is_none());
     }
 
     #[test]
