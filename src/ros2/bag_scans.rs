@@ -136,30 +136,6 @@ fn decode<M: RosMessage>(bag: &Bag, topic: &str, index: usize, bytes: &[u8]) -> 
     })
 }
 
-/// The static transforms: child frame → (parent frame, child's pose in the parent).
-fn static_transforms(bag: &Bag) -> Result<HashMap<String, (String, Pose2)>> {
-    let mut out = HashMap::new();
-    if bag
-        .topic("/tf_static")
-        .is_none_or(|t| t.type_name != TfMessage::TYPE)
-    {
-        return Ok(out);
-    }
-    let mut index = 0;
-    bag.read(&["/tf_static"], &mut |topic, _, bytes| {
-        let m: TfMessage = decode(bag, topic, index, bytes)?;
-        index += 1;
-        for t in m.transforms {
-            out.insert(
-                strip_slash(&t.child_frame_id),
-                (strip_slash(&t.header.frame_id), t.transform.planar()),
-            );
-        }
-        Ok(())
-    })?;
-    Ok(out)
-}
-
 /// tf2 ignores a leading slash on frame names (a ROS 1 habit); so does this.
 fn strip_slash(frame: &str) -> String {
     frame.trim_start_matches('/').to_string()
@@ -263,6 +239,8 @@ struct Tracks {
     odometry_child: Option<String>,
     /// `/tf`'s transforms: child → [(time, parent, pose)].
     dynamic: HashMap<String, Vec<(f64, String, Pose2)>>,
+    /// `/tf_static`'s: child → (parent, child's pose in the parent).
+    statics: HashMap<String, (String, Pose2)>,
 }
 
 fn read_tracks(
@@ -273,6 +251,13 @@ fn read_tracks(
 ) -> Result<Tracks> {
     let mut wanted = vec![scan, odometry.unwrap_or("/tf")];
     wanted.extend(truth);
+    // The static transforms come in the same pass, when the bag has them as TF messages.
+    let statics = bag
+        .topic("/tf_static")
+        .is_some_and(|t| t.type_name == TfMessage::TYPE);
+    if statics {
+        wanted.push("/tf_static");
+    }
     let mut tracks = Tracks::default();
     let mut counts: HashMap<String, usize> = HashMap::new();
     bag.read(&wanted, &mut |topic, _, bytes| {
@@ -297,6 +282,14 @@ fn read_tracks(
                 time: m.header.stamp.seconds(),
                 pose: m.pose.planar(),
             });
+        } else if topic == "/tf_static" {
+            let m: TfMessage = decode(bag, topic, k, bytes)?;
+            for t in m.transforms {
+                tracks.statics.insert(
+                    strip_slash(&t.child_frame_id),
+                    (strip_slash(&t.header.frame_id), t.transform.planar()),
+                );
+            }
         } else {
             let m: TfMessage = decode(bag, topic, k, bytes)?;
             for t in m.transforms {
@@ -324,13 +317,13 @@ fn mount_and_base(
     odometry: Option<&str>,
     laser_frame: &str,
 ) -> Result<(Pose2, String)> {
-    let statics = static_transforms(bag)?;
+    let statics = &tracks.statics;
     if let Some(topic) = odometry {
         let base = tracks.odometry_child.clone();
-        let (_, mount) = walk_up(&statics, laser_frame, |f| Some(f) == base.as_deref());
+        let (_, mount) = walk_up(statics, laser_frame, |f| Some(f) == base.as_deref());
         return Ok((mount, topic.to_string()));
     }
-    let (base, mount) = walk_up(&statics, laser_frame, |f| tracks.dynamic.contains_key(f));
+    let (base, mount) = walk_up(statics, laser_frame, |f| tracks.dynamic.contains_key(f));
     let Some(moves) = tracks.dynamic.get(&base) else {
         return Err(bad(
             bag,
