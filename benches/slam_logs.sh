@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The SLAM on every CARMEN log of a folder, each perturbed with a quarter of the default odometry
-# noise for several seeds (issue 17's campaign): one line per run with the ATE, then the median
-# and the worst.
+# noise for several seeds (issue 17's campaign): one line per run with the ATE (unaligned, then
+# after the rigid fit to the reference), the RPE over 1 m and the time per scan, then the medians
+# and the worst. KEEP=DIR keeps every run's outputs there.
 #
 #   benches/slam_logs.sh [SEEDS] [LOG_DIR]    # default seeds 3 4 5, ../shared/data/laser
 #   MRMAP=path/to/mrmap benches/slam_logs.sh  # another build (a baseline)
@@ -15,17 +16,32 @@ if [ -z "$bin" ]; then
   bin=target/release/mrmap
 fi
 noise=0.0125,0.0025,0.0125,0.0025
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
+if [ -n "${KEEP:-}" ]; then
+  work=$KEEP; mkdir -p "$work"
+else
+  work=$(mktemp -d)
+  trap 'rm -rf "$work"' EXIT
+fi
 jobs=()
+shopt -s nullglob
 for log in "$logs"/*.log.gz; do
   for seed in $seeds; do
     jobs+=("$log $seed")
   done
 done
+if [ "${#jobs[@]}" -eq 0 ]; then
+  echo "slam_logs.sh: no *.log.gz in $logs" >&2
+  exit 2
+fi
 printf '%s\n' "${jobs[@]}" | xargs -P "$(nproc)" -L 1 bash -c '
   name=$(basename "$0" .log.gz); out="'"$work"'/$name-$1"
   "'"$bin"'" slam "$0" --odom-noise '"$noise"' --seed "$1" --out "$out" > "$out.txt" 2>&1 || true
   ate=$(awk "/^slam /{print \$3}" "$out.txt")
-  echo "$name seed $1 ATE ${ate:-failed}"' | sort | tee "$work/all.txt"
-awk '{print $5}' "$work/all.txt" | sort -g | awk '{a[NR]=$1} END {printf "runs %d, median ATE %.3f m, worst %.3f m\n", NR, a[int((NR+1)/2)], a[NR]}'
+  aligned=$(awk "/^aligned /{print \$3}" "$out.txt")
+  rpe=$(awk "/^slam /{print \$7}" "$out.txt")
+  ms=$(awk "/ms per scan/{print \$(NF-8)}" "$out.txt")
+  echo "$name seed $1 ATE ${ate:-failed} aligned ${aligned:-failed} RPE ${rpe:-failed} ms/scan ${ms:-failed}"' | sort | tee "$work/all.txt"
+for column in 5:ATE 7:aligned-ATE 9:RPE-1m 11:ms-per-scan; do
+  awk -v c="${column%%:*}" '{print $c}' "$work/all.txt" | sort -g | awk -v label="${column#*:}" '
+    {a[NR]=$1} END {printf "runs %d, %s median %.3f, worst %.3f\n", NR, label, a[int((NR+1)/2)], a[NR]}'
+done

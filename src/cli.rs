@@ -100,7 +100,8 @@ pub enum Command {
         /// Take a bag's odometry from /tf: the transform that moves the laser's base frame.
         #[arg(long)]
         tf: bool,
-        /// Output directory (map.yaml + image, trajectory.csv, slam.json); replaced on success.
+        /// Output directory (map.yaml + image, trajectory.csv, odometry.csv, slam.json,
+        /// slam.png); replaced on success.
         #[arg(long, default_value = "slam-out")]
         out: PathBuf,
         /// Perturb the log's poses with the odometry motion model: α1,α2,α3,α4.

@@ -730,6 +730,12 @@ fn print_slam(r: &ReplayReport, out: &Path) {
     };
     println!("against the log's own poses:");
     line("slam", &r.ate, &r.rpe_1m);
+    if let Some(a) = &r.ate_aligned {
+        println!(
+            "aligned    ATE {:>8.4} m   (slam after the rigid fit to the reference)",
+            a.rmse_m
+        );
+    }
     line("odometry", &r.odometry_ate, &r.odometry_rpe_1m);
     if let Some(lc) = &r.loop_closure {
         println!(
@@ -744,7 +750,7 @@ fn print_slam(r: &ReplayReport, out: &Path) {
         );
     }
     println!(
-        "results in {}/ (map.yaml, map.pgm, trajectory.csv, slam.json)",
+        "results in {}/ (map.yaml, map.pgm, trajectory.csv, odometry.csv, slam.json, slam.png)",
         out.display()
     );
 }

@@ -16,7 +16,9 @@ use crate::pose::Pose2;
 use crate::pose::{pose, position};
 use crate::ros2::{Bag, BagTopics, OdometrySource, is_bag, read_scans};
 use crate::scenario::OdometryNoise;
-use crate::score::{AbsoluteError, RelativeError, absolute_error, relative_error};
+use crate::score::{
+    AbsoluteError, RelativeError, absolute_error, aligned_absolute_error, relative_error,
+};
 use crate::sim::odometry::{decompose_motion, sample_motion};
 use crate::slam::loop_closure::{BackEndStats, Closure};
 use crate::slam::{BeamLayout, GridSlam, SlamOptions};
@@ -96,6 +98,9 @@ pub struct ReplayReport {
     pub ms_per_scan: f64,
     /// SLAM poses against the log's poses.
     pub ate: Option<AbsoluteError>,
+    /// The ATE after the rigid motion that best lays the trajectory on the reference (the TUM
+    /// benchmark's): what is left once a turn of the whole map about its start is forgiven.
+    pub ate_aligned: Option<AbsoluteError>,
     /// RPE over 1 m of travel (Kümmerle et al. 2009), SLAM against the log's poses.
     pub rpe_1m: Option<RelativeError>,
     /// The (perturbed) odometry SLAM was given, against the log's poses.
@@ -325,6 +330,12 @@ pub fn replay(log: &Path, opts: &ReplayOptions) -> Result<ReplayReport> {
         &staged.path("trajectory.csv")?,
         slam.trajectory().iter().map(|p| (p.time, &p.pose)),
     )?;
+    // The odometry the SLAM was given (perturbed or not), so a run can be studied or repeated
+    // elsewhere.
+    trajectory_csv::write(
+        &staged.path("odometry.csv")?,
+        rec.scans.iter().zip(&odometry).map(|(s, o)| (s.0, o)),
+    )?;
     let estimate: Vec<Pose2> = slam.trajectory().iter().map(|p| p.pose).collect();
     let report = ReplayReport {
         log: log.display().to_string(),
@@ -342,6 +353,7 @@ pub fn replay(log: &Path, opts: &ReplayOptions) -> Result<ReplayReport> {
         wall_seconds,
         ms_per_scan: 1e3 * wall_seconds / rec.scans.len() as f64,
         ate: absolute_error(&estimate, &reference),
+        ate_aligned: aligned_absolute_error(&estimate, &reference),
         rpe_1m: relative_error(&estimate, &reference, 1.0),
         odometry_ate: absolute_error(&odometry, &reference),
         odometry_rpe_1m: relative_error(&odometry, &reference, 1.0),

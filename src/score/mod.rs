@@ -5,6 +5,7 @@ pub mod trajectory;
 
 pub use metrics::{MapScore, score_map};
 pub use trajectory::{
-    AbsoluteError, RelativeError, absolute_error, relative_error, transform_error,
+    AbsoluteError, RelativeError, absolute_error, aligned_absolute_error, relative_error,
+    transform_error,
 };
 pub mod command;

@@ -22,6 +22,45 @@ pub struct AbsoluteError {
     pub poses: usize,
 }
 
+/// The ATE after the rigid motion that best lays the estimated positions on the reference ones
+/// (least squares, no scale: Umeyama's closed form in the plane), as the TUM benchmark (Sturm et
+/// al., IROS 2012) and `evo --align` measure it: a heading error in the first metres turns a whole
+/// building about its start, which the unaligned ATE charges at every later pose although the map
+/// is only turned. `None` when empty.
+pub fn aligned_absolute_error(estimate: &[Pose2], reference: &[Pose2]) -> Option<AbsoluteError> {
+    let alignment = rigid_alignment(estimate, reference)?;
+    let aligned: Vec<Pose2> = estimate.iter().map(|p| alignment * p).collect();
+    absolute_error(&aligned, reference)
+}
+
+/// The rigid motion `a` minimising Σ |a·pᵢ − qᵢ|² over the positions of `estimate` (p) and
+/// `reference` (q); `None` when empty.
+pub fn rigid_alignment(estimate: &[Pose2], reference: &[Pose2]) -> Option<Pose2> {
+    assert_eq!(estimate.len(), reference.len(), "one reference per pose");
+    if estimate.is_empty() {
+        return None;
+    }
+    let n = estimate.len() as f64;
+    let mean = |poses: &[Pose2]| {
+        poses
+            .iter()
+            .fold(nalgebra::Vector2::zeros(), |m, p| m + p.translation.vector)
+            / n
+    };
+    let (mp, mq) = (mean(estimate), mean(reference));
+    let (mut dot, mut cross) = (0.0, 0.0);
+    for (e, r) in estimate.iter().zip(reference) {
+        let (p, q) = (e.translation.vector - mp, r.translation.vector - mq);
+        dot += p.x * q.x + p.y * q.y;
+        cross += p.x * q.y - p.y * q.x;
+    }
+    // atan2(0, 0) is 0: positions that all coincide are not turned.
+    let theta = cross.atan2(dot);
+    let rotation = nalgebra::Rotation2::new(theta);
+    let shift = mq - rotation * mp;
+    Some(crate::pose::pose(shift.x, shift.y, theta))
+}
+
 /// RPE over pairs of poses about `spacing_m` of reference travel apart.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct RelativeError {
@@ -139,6 +178,16 @@ mod tests {
             .collect()
     }
 
+    /// `path` with every pose from `first` on turned by `angle` about pose `first`.
+    fn turned_from(path: &[Pose2], first: usize, angle: f64) -> Vec<Pose2> {
+        let pivot = path[first];
+        let twist = pivot * pose(0.0, 0.0, angle) * pivot.inverse();
+        path.iter()
+            .enumerate()
+            .map(|(k, q)| if k >= first { twist * q } else { *q })
+            .collect()
+    }
+
     #[test]
     fn identical_trajectories_have_no_error() {
         let p = square_path();
@@ -161,16 +210,42 @@ mod tests {
     }
 
     #[test]
+    fn the_aligned_ate_forgives_a_turn_of_the_whole_trajectory_and_nothing_else() {
+        let p = square_path();
+        let turned: Vec<Pose2> = p.iter().map(|q| pose(0.7, -0.2, 0.4) * q).collect();
+        assert!(absolute_error(&turned, &p).unwrap().rmse_m > 0.5);
+        let a = aligned_absolute_error(&turned, &p).unwrap();
+        assert!(a.rmse_m < 1e-9 && a.mean_rotation_deg < 1e-6, "{a:?}");
+        // A bend in the middle is not a rigid motion: it stays, though smaller than unaligned.
+        let bent = turned_from(&p, 20, 0.2);
+        let (raw, aligned) = (
+            absolute_error(&bent, &p).unwrap().rmse_m,
+            aligned_absolute_error(&bent, &p).unwrap().rmse_m,
+        );
+        assert!(aligned > 0.05 && aligned < raw, "{raw} {aligned}");
+        // The fit is the least-squares one: no small turn or shift of it does better.
+        let best = rigid_alignment(&bent, &p).unwrap();
+        let cost = |a: &Pose2| -> f64 {
+            bent.iter()
+                .zip(&p)
+                .map(|(e, r)| ((a * e).translation.vector - r.translation.vector).norm_squared())
+                .sum()
+        };
+        for nudge in [
+            pose(0.01, 0.0, 0.0),
+            pose(0.0, -0.01, 0.0),
+            pose(0.0, 0.0, 0.005),
+        ] {
+            assert!(cost(&best) < cost(&(nudge * best)));
+            assert!(cost(&best) < cost(&(nudge.inverse() * best)));
+        }
+    }
+
+    #[test]
     fn one_heading_error_shows_in_the_pairs_that_span_it() {
         let p = square_path();
         // A 0.1 rad heading error from pose 20 on, applied about pose 20: later poses swing.
-        let pivot = p[20];
-        let twist = pivot * pose(0.0, 0.0, 0.1) * pivot.inverse();
-        let e: Vec<Pose2> = p
-            .iter()
-            .enumerate()
-            .map(|(k, q)| if k >= 20 { twist * q } else { *q })
-            .collect();
+        let e = turned_from(&p, 20, 0.1);
         let r = relative_error(&e, &p, 1.0).unwrap();
         // Only the pairs spanning pose 20 (i in 15..20, j = i + 5) see the turn, each by the chord
         // 2 sin(0.05) · |x_j − x_20|, with |x_j − x_20| = 0, 0.2, …, 0.8 m.

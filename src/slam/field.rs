@@ -96,6 +96,7 @@ impl LikelihoodField {
             &self.geometry,
             "field and map share a geometry"
         );
+        let frozen = self.sliding.take().is_some();
         for level in &mut self.levels {
             level.values.fill(0.0);
         }
@@ -104,6 +105,9 @@ impl LikelihoodField {
             if map.state(i) == CellState::Occupied {
                 self.stamp(i);
             }
+        }
+        if frozen {
+            self.freeze();
         }
     }
 
@@ -133,6 +137,22 @@ impl LikelihoodField {
                 continue;
             }
             base.values[i] = v;
+            // A frozen field that is still stamped (a SLAM front end's local map) keeps its
+            // window maxima exact: every window holding (x, y) rises to v, those starting at
+            // x − 2^k + 1 … x, which level k stores from index x on.
+            if let Some(sliding) = &mut self.sliding {
+                for (k, level) in sliding.iter_mut().enumerate().skip(1) {
+                    let span = 1usize << k;
+                    let (x, y) = (x as usize, y as usize);
+                    for row in level.values[y * level.width..(y + span) * level.width]
+                        .chunks_exact_mut(level.width)
+                    {
+                        for value in &mut row[x..x + span] {
+                            *value = value.max(v);
+                        }
+                    }
+                }
+            }
             for (k, level) in upper.iter_mut().enumerate() {
                 let shift = k + 1;
                 let j = (y as usize >> shift) * level.width + (x as usize >> shift);
@@ -196,34 +216,58 @@ impl LikelihoodField {
         level.values[row as usize * level.width + col as usize]
     }
 
-    /// Precomputes the exact window maxima of every level, for a field that will not change
-    /// again (map alignment searches one field many times); [`Self::bound`] then costs one look-up.
+    /// Precomputes the exact window maxima of every level (map alignment and loop closure search
+    /// one field many times); [`Self::bound`] then costs one look-up. Stamps keep them exact
+    /// (each costs up to 4^k updates per level k); a rebuild computes them again.
     pub fn freeze(&mut self) {
-        let (w, h) = (self.geometry.width() as i64, self.geometry.height() as i64);
+        let (w, h) = (self.geometry.width(), self.geometry.height());
         let mut levels: Vec<Level> = Vec::with_capacity(self.levels.len());
-        levels.push(self.levels[0].clone());
+        // Level 0 is the field itself, read from `self.levels`: no copy of it.
+        levels.push(Level {
+            width: 0,
+            height: 0,
+            values: Vec::new(),
+        });
         for k in 1..self.levels.len() {
-            let pad = (1i64 << k) - 1;
-            let half = 1i64 << (k - 1);
-            let (lw, lh) = ((w + pad) as usize, (h + pad) as usize);
-            let below = &levels[k - 1];
-            let below_pad = half - 1;
-            let get = |x: i64, y: i64| -> f32 {
-                let (i, j) = (x + below_pad, y + below_pad);
-                if i < 0 || j < 0 || i >= below.width as i64 || j >= below.height as i64 {
-                    0.0
-                } else {
-                    below.values[j as usize * below.width + i as usize]
-                }
+            // Level k at x is the larger of level k − 1 at x and at x + half, on each axis: a row
+            // pass, then a column pass, over rows that level k − 1 stores from −(half − 1) on
+            // (index i at level k is index i − half there, and index i for x + half).
+            let half = 1usize << (k - 1);
+            let pad = 2 * half - 1;
+            let below = if k == 1 {
+                &self.levels[0]
+            } else {
+                &levels[k - 1]
             };
+            let (lw, lh) = (w + pad, h + pad);
+            let mut rows = vec![0.0f32; lw * below.height];
+            for (out, row) in rows
+                .chunks_exact_mut(lw)
+                .zip(below.values.chunks_exact(below.width))
+            {
+                for (i, o) in out.iter_mut().enumerate() {
+                    let left = i.checked_sub(half).map_or(0.0, |l| row[l]);
+                    let right = row.get(i).copied().unwrap_or(0.0);
+                    *o = left.max(right);
+                }
+            }
             let mut values = vec![0.0f32; lw * lh];
-            for j in 0..lh as i64 {
-                for i in 0..lw as i64 {
-                    let (x, y) = (i - pad, j - pad);
-                    values[j as usize * lw + i as usize] = get(x, y)
-                        .max(get(x + half, y))
-                        .max(get(x, y + half))
-                        .max(get(x + half, y + half));
+            for (j, out) in values.chunks_exact_mut(lw).enumerate() {
+                let lower = j.checked_sub(half).map(|r| &rows[r * lw..(r + 1) * lw]);
+                let upper = (j < below.height).then(|| &rows[j * lw..(j + 1) * lw]);
+                match (lower, upper) {
+                    (Some(a), Some(b)) => {
+                        for ((o, x), y) in out.iter_mut().zip(a).zip(b) {
+                            *o = x.max(*y);
+                        }
+                    }
+                    // Outside the field counts as 0, as in [`Self::bound`]'s look-ups.
+                    (Some(a), None) | (None, Some(a)) => {
+                        for (o, x) in out.iter_mut().zip(a) {
+                            *o = x.max(0.0);
+                        }
+                    }
+                    (None, None) => {}
                 }
             }
             levels.push(Level {
@@ -233,6 +277,17 @@ impl LikelihoodField {
             });
         }
         self.sliding = Some(levels);
+    }
+
+    /// Whether [`Self::freeze`]'s window maxima are held.
+    pub fn is_frozen(&self) -> bool {
+        self.sliding.is_some()
+    }
+
+    /// Drops [`Self::freeze`]'s window maxima (they take a field's memory once per level), back to
+    /// the block pyramid's looser bounds.
+    pub fn thaw(&mut self) {
+        self.sliding = None;
     }
 
     /// An upper bound of the field over the cells (col..col + 2^k, row..row + 2^k).
@@ -416,6 +471,39 @@ mod tests {
                         }
                     }
                     assert!(field.bound(k, c, r) >= best);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_frozen_field_stamped_afterwards_keeps_exact_window_maxima() {
+        for seed in 0..6 {
+            // Half the walls before freezing, the other half stamped one by one after it.
+            let full = random_map(seed, 37, 29);
+            let geo = *full.geometry();
+            let early: Vec<CellState> = (0..geo.len())
+                .map(|i| match full.state(i) {
+                    CellState::Occupied if i % 2 == 0 => CellState::Occupied,
+                    _ => CellState::Free,
+                })
+                .collect();
+            let mut field =
+                LikelihoodField::of_map(&OccupancyGrid::from_states(geo, &early), 1.0, 4);
+            field.freeze();
+            let late: Vec<usize> = (0..geo.len()).filter(|i| i % 2 == 1).collect();
+            field.update(&full, &late);
+            let mut fresh = LikelihoodField::of_map(&full, 1.0, 4);
+            fresh.freeze();
+            for k in 0..=4 {
+                for r in -18..32 {
+                    for c in -18..40 {
+                        assert_eq!(
+                            field.bound(k, c, r),
+                            fresh.bound(k, c, r),
+                            "seed {seed}, level {k}, ({c}, {r})"
+                        );
+                    }
                 }
             }
         }

@@ -11,6 +11,7 @@ use super::loop_closure::{BackEnd, BackEndStats, Closure, LoopClosureOptions};
 use crate::grid::{GridGeometry, OccupancyGrid};
 use crate::pose::{Pose2, pose, position, xy_theta};
 use nalgebra::Point2;
+use std::sync::OnceLock;
 
 /// How big the map is.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -129,6 +130,10 @@ pub struct SlamOptions {
     pub insert: InsertOptions,
     /// Correlative search window.
     pub correlative: CorrelativeOptions,
+    /// Returns the correlative search uses at most (every k-th; the refinement uses them all).
+    /// Default 180; 90 for recorded logs (as accurate on the shared logs, seeds 3–8, and a third
+    /// faster).
+    pub search_points: usize,
     /// Odometry uncertainty (the correlative search's motion prior).
     pub odometry: OdometryUncertainty,
     /// Local refinement.
@@ -154,6 +159,26 @@ pub struct SlamOptions {
     /// on the classroom it is worse than the front end alone, whose whole-map matching keeps a
     /// small room consistent by itself.
     pub loop_closure: Option<LoopClosureOptions>,
+    /// A second search over a wider turn when the first one fits poorly; `None`: none. Default
+    /// off; on for recorded logs.
+    pub wide_search: Option<WideSearch>,
+}
+
+/// The front end's second chance: when the best match in the window scores under `below` (or
+/// nothing in it scores), the search runs again over ±`angular_window`, and its result is taken
+/// when it scores `margin` more. A small move with a turn is where odometry errs by more than the
+/// window: the motion model splits it into two large turns about a short translation, each with
+/// its own error (on the shared logs at a quarter of the default noise, steps of 3–8 cm and 30°
+/// turn with 30–45° of error), and the front end would otherwise keep the odometry's guess.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WideSearch {
+    /// The score under which the wide search runs (mean field value). 0.55 is about the
+    /// tenth percentile of the logs' matches.
+    pub below: f64,
+    /// Half-width of its rotation window (rad).
+    pub angular_window: f64,
+    /// How much better its match must score than the first one's.
+    pub margin: f64,
 }
 
 impl Default for SlamOptions {
@@ -163,6 +188,7 @@ impl Default for SlamOptions {
             size: MapSize::Growing,
             insert: InsertOptions::default(),
             correlative: CorrelativeOptions::default(),
+            search_points: 180,
             odometry: OdometryUncertainty::default(),
             gauss_newton: GaussNewtonOptions::default(),
             field_sigma_cells: 1.5,
@@ -171,6 +197,7 @@ impl Default for SlamOptions {
             min_range: 0.1,
             max_usable_range: 30.0,
             loop_closure: None,
+            wide_search: None,
         }
     }
 }
@@ -191,8 +218,6 @@ const FIELD_DEPTH: usize = 4;
 /// Odometry motion below which a scan is not matched (m, rad).
 const STILL_M: f64 = 1e-4;
 const STILL_RAD: f64 = 1e-4;
-/// Points of a scan the correlative search uses at most (every k-th return).
-const SEARCH_POINTS: usize = 180;
 /// Cells added around the scan when a growing map has to grow.
 const GROW_MARGIN_M: f64 = 2.0;
 
@@ -203,6 +228,12 @@ pub struct GridSlam {
     layout: BeamLayout,
     bearings: Vec<(f64, f64)>,
     map: Option<OccupancyGrid>,
+    /// Set when an optimisation moved the poses: `map` no longer takes scans, and the map is
+    /// rebuilt from every scan at its optimised pose when someone asks for it (`rebuilt`), which
+    /// then takes the scans again. A log's map is asked for once, at its end, while a building's
+    /// graph is optimised a hundred times on the way.
+    map_stale: bool,
+    rebuilt: OnceLock<OccupancyGrid>,
     field: Option<LikelihoodField>,
     inserter: ScanInserter,
     matcher: CorrelativeMatcher,
@@ -248,6 +279,8 @@ impl GridSlam {
             layout,
             bearings: Vec::new(),
             map: None,
+            map_stale: false,
+            rebuilt: OnceLock::new(),
             field: None,
             inserter: ScanInserter::new(options.insert),
             matcher: CorrelativeMatcher::new(options.correlative),
@@ -293,6 +326,7 @@ impl GridSlam {
             back_end.optimize();
             self.apply_optimised_poses();
         }
+        self.take_rebuilt_map();
     }
 
     /// The options.
@@ -302,6 +336,9 @@ impl GridSlam {
 
     /// The map so far (`None` before the first scan).
     pub fn map(&self) -> Option<&OccupancyGrid> {
+        if self.map_stale {
+            return Some(self.rebuilt.get_or_init(|| self.rebuilt_map()));
+        }
         self.map.as_ref()
     }
 
@@ -345,6 +382,14 @@ impl GridSlam {
             delta.translation.vector.norm() < STILL_M && delta.rotation.angle().abs() < STILL_RAD;
         // With a back end, the front end matches against its recent scans only: places seen long
         // ago come back through loop closures, not by snapping onto walls drawn before the drift.
+        // The local map matched against holds its field's exact window maxima, kept up by each
+        // stamp: they bound the search far more tightly than the block pyramid. Made when it
+        // becomes the one matched, or after it was rebuilt (the newer one pays nothing meanwhile).
+        if let Some(local) = self.local_maps.first_mut()
+            && !local.field.is_frozen()
+        {
+            local.field.freeze();
+        }
         let field = match self.local_maps.first() {
             Some(local) => Some(&local.field),
             None => self.field.as_ref(),
@@ -360,12 +405,11 @@ impl GridSlam {
             if local_score >= self.options.local_accept_score {
                 (estimate, score) = (local, Some(local_score));
             } else if let Some(m) = {
-                // The search's cost grows with the points; an even subset keeps the scan's shape
-                // and the refinement below uses them all.
-                let stride = self.points.len().div_ceil(SEARCH_POINTS);
-                self.search_points.clear();
-                self.search_points
-                    .extend(self.points.iter().step_by(stride).copied());
+                fill_search_points(
+                    &self.points,
+                    self.options.search_points,
+                    &mut self.search_points,
+                );
                 self.matcher
                     .best_match(field, &self.search_points, &predicted, &prior)
             } {
@@ -376,6 +420,27 @@ impl GridSlam {
                 } else {
                     (local, Some(local_score))
                 };
+            }
+            if let Some(wide) = &self.options.wide_search
+                && score.is_none_or(|s| s < wide.below)
+            {
+                let matcher = CorrelativeMatcher::new(CorrelativeOptions {
+                    angular_window: wide.angular_window,
+                    ..self.options.correlative
+                });
+                fill_search_points(
+                    &self.points,
+                    self.options.search_points,
+                    &mut self.search_points,
+                );
+                if let Some(m) = matcher.best_match(field, &self.search_points, &predicted, &prior)
+                {
+                    let refined = self.refiner.refine(field, &self.points, &m.pose);
+                    let refined_score = GaussNewtonRefiner::score(field, &self.points, &refined);
+                    if score.is_none_or(|s| refined_score >= s + wide.margin) {
+                        (estimate, score) = (refined, Some(refined_score));
+                    }
+                }
             }
         }
         self.pose = estimate;
@@ -418,7 +483,8 @@ impl GridSlam {
             self.pose = last.pose;
         }
         if moved > 0.5 * self.options.resolution {
-            self.rebuild_map();
+            self.map_stale = true;
+            self.rebuilt = OnceLock::new();
             self.rebuild_local_maps();
         }
     }
@@ -438,11 +504,7 @@ impl GridSlam {
         {
             let map = seed_grid(self.options.resolution, &self.pose);
             self.local_maps.push(LocalMap {
-                field: LikelihoodField::new(
-                    *map.geometry(),
-                    self.options.field_sigma_cells,
-                    FIELD_DEPTH,
-                ),
+                field: local_field(*map.geometry(), self.options.field_sigma_cells),
                 map,
                 inserter: ScanInserter::new(self.options.insert),
                 first_scan: scan,
@@ -470,11 +532,7 @@ impl GridSlam {
                 self.options.resolution,
                 &self.trajectory[local.first_scan].pose,
             );
-            local.field = LikelihoodField::new(
-                *local.map.geometry(),
-                self.options.field_sigma_cells,
-                FIELD_DEPTH,
-            );
+            local.field = local_field(*local.map.geometry(), self.options.field_sigma_cells);
             for i in local.first_scan..back_end.len() {
                 let at = self.trajectory[i].pose;
                 beams.clear();
@@ -486,34 +544,45 @@ impl GridSlam {
     }
 
     /// The map again from nothing, every scan at its trajectory pose.
-    fn rebuild_map(&mut self) {
-        let Some(old) = &self.map else {
-            return;
-        };
-        let Some(back_end) = self.back_end.take() else {
-            return;
-        };
-        let mut fresh = OccupancyGrid::new(*old.geometry());
-        fresh.set_thresholds(old.thresholds());
-        self.map = Some(fresh);
+    fn rebuilt_map(&self) -> OccupancyGrid {
+        let old = self
+            .map
+            .as_ref()
+            .expect("a map exists after the first scan");
+        let back_end = self.back_end.as_ref().expect("only a back end moves poses");
+        let mut map = OccupancyGrid::new(*old.geometry());
+        map.set_thresholds(old.thresholds());
+        let mut inserter = ScanInserter::new(self.options.insert);
+        let (mut beams, mut hits) = (Vec::new(), Vec::new());
         for i in 0..back_end.len() {
             let at = self.trajectory[i].pose;
-            self.beams.clear();
-            self.beams
-                .extend(back_end.beams(i).iter().map(|b| b.placed(&at)));
-            self.grow_to_fit(&at);
-            let map = self.map.as_mut().expect("the map was just made");
-            self.inserter
-                .insert(map, self.layout.origin_at(&at), &self.beams, &mut self.hits);
+            beams.clear();
+            beams.extend(back_end.beams(i).iter().map(|b| b.placed(&at)));
+            if let Some(grown) = self.grown(&map, &beams, &at) {
+                map = grown;
+            }
+            inserter.insert(&mut map, self.layout.origin_at(&at), &beams, &mut hits);
         }
-        self.back_end = Some(back_end);
-        let map = self.map.as_ref().expect("the map was just made");
-        self.field = Some(LikelihoodField::of_map(
-            map,
-            self.options.field_sigma_cells,
-            FIELD_DEPTH,
-        ));
-        self.since_rebuild = 0;
+        map
+    }
+
+    /// `map` grown to hold beams cast from `at`, when the map grows and they do not fit.
+    fn grown(&self, map: &OccupancyGrid, beams: &[Beam], at: &Pose2) -> Option<OccupancyGrid> {
+        if self.options.size == MapSize::Growing {
+            grown_to_fit(map, beams, position(at))
+        } else {
+            None
+        }
+    }
+
+    /// Takes the rebuilt map as the map when the poses moved since it was last built (building
+    /// it first if nobody asked for it), so that scans go into it again.
+    fn take_rebuilt_map(&mut self) {
+        if self.map_stale {
+            let map = self.rebuilt.take().unwrap_or_else(|| self.rebuilt_map());
+            self.map = Some(map);
+            self.map_stale = false;
+        }
     }
 
     fn beam_direction(&mut self, i: usize) -> (f64, f64) {
@@ -578,6 +647,13 @@ impl GridSlam {
         self.beams.clear();
         self.beams
             .extend(self.local_beams.iter().map(|b| b.placed(&at)));
+        if self.map_stale {
+            if self.rebuilt.get().is_none() {
+                // The rebuild will place this scan with the rest.
+                return;
+            }
+            self.take_rebuilt_map();
+        }
         self.grow_to_fit(&at);
         let map = self
             .map
@@ -589,6 +665,12 @@ impl GridSlam {
             &self.beams,
             &mut self.hits,
         );
+        // With a back end the front end matches against the local maps only: a field of the
+        // whole map would be kept up for nothing (on a building, its rebuilds cost more than the
+        // matching).
+        if self.back_end.is_some() {
+            return;
+        }
         self.since_rebuild += 1;
         match &mut self.field {
             Some(field) if self.since_rebuild < self.options.field_rebuild_every => {
@@ -626,11 +708,8 @@ impl GridSlam {
 
     /// Grows a growing map so that the robot (at `at`) and every beam end lie inside it.
     fn grow_to_fit(&mut self, at: &Pose2) {
-        if self.options.size != MapSize::Growing {
-            return;
-        }
         let map = self.map.as_ref().expect("a map exists");
-        if let Some(grown) = grown_to_fit(map, &self.beams, position(at)) {
+        if let Some(grown) = self.grown(map, &self.beams, at) {
             self.map = Some(grown);
             // The field is rebuilt on the new geometry right after this insertion.
             self.field = None;
@@ -661,6 +740,19 @@ impl LocalMap {
             self.field.update(&self.map, hits);
         }
     }
+}
+
+/// The search's cost grows with the points; an even subset keeps the scan's shape, and the
+/// refinement uses them all.
+fn fill_search_points(points: &[Point2<f64>], at_most: usize, search: &mut Vec<Point2<f64>>) {
+    let stride = points.len().div_ceil(at_most.max(1));
+    search.clear();
+    search.extend(points.iter().step_by(stride).copied());
+}
+
+/// An empty field for a local map.
+fn local_field(geometry: GridGeometry, sigma_cells: f64) -> LikelihoodField {
+    LikelihoodField::new(geometry, sigma_cells, FIELD_DEPTH)
 }
 
 /// A small growing grid around `at`.
@@ -734,7 +826,13 @@ impl SlamOptions {
         Self {
             resolution: 0.05,
             loop_closure: Some(LoopClosureOptions::default()),
+            wide_search: Some(WideSearch {
+                below: 0.55,
+                angular_window: std::f64::consts::PI,
+                margin: 0.1,
+            }),
             local_accept_score: f64::INFINITY,
+            search_points: 90,
             correlative: CorrelativeOptions {
                 linear_window: 0.5,
                 angular_window: 30f64.to_radians(),
@@ -789,12 +887,7 @@ mod tests {
         }
         let world = c.into_world();
         let caster = RayCaster::new(&world);
-        let spec = LidarSpec {
-            beams: 360,
-            fov: std::f64::consts::TAU,
-            ..LidarSpec::default()
-        };
-        let lidar = Lidar::new(spec, 1, 0);
+        let lidar = Lidar::new(full_circle(), 1, 0);
         let start = pose(1.0, 1.5, 0.0);
         let mut truths = Vec::new();
         for k in 0..100 {
@@ -810,13 +903,17 @@ mod tests {
         (truths, world)
     }
 
-    fn layout() -> BeamLayout {
-        let spec = LidarSpec {
+    /// A 360-beam laser all round.
+    fn full_circle() -> LidarSpec {
+        LidarSpec {
             beams: 360,
             fov: std::f64::consts::TAU,
             ..LidarSpec::default()
-        };
-        BeamLayout::of_lidar(&spec)
+        }
+    }
+
+    fn layout() -> BeamLayout {
+        BeamLayout::of_lidar(&full_circle())
     }
 
     #[test]
@@ -874,6 +971,68 @@ mod tests {
             b.len()
         );
         assert!(slam.back_end_stats().is_some_and(|s| s.submaps >= 1));
+    }
+
+    #[test]
+    fn a_turn_the_odometry_misjudges_by_more_than_the_window_is_found_by_the_wide_search() {
+        let mut c = Canvas::new(12.0, 6.0, 0.02);
+        c.border(0.1);
+        c.rect(3.0, 0.1, 3.4, 2.0)
+            .rect(7.0, 3.5, 9.0, 3.9)
+            .disc(5.0, 4.5, 0.3);
+        let world = c.into_world();
+        let caster = RayCaster::new(&world);
+        let lidar = Lidar::new(full_circle(), 1, 0);
+        // A drive along the hall, 0.3 m between scans as in a log, turning by 50° in the middle.
+        let truths: Vec<Pose2> = (0..24)
+            .map(|k| pose(1.0 + 0.3 * k as f64, 3.0, if k < 12 { 0.0 } else { 0.9 }))
+            .collect();
+        for error_deg in [50.0f64, -60.0, 75.0] {
+            let run = |wide: bool| {
+                let options = SlamOptions {
+                    loop_closure: None,
+                    wide_search: if wide {
+                        SlamOptions::for_logs().wide_search
+                    } else {
+                        None
+                    },
+                    ..SlamOptions::for_logs()
+                };
+                let mut slam = GridSlam::new(options, layout());
+                let mut odometry = truths[0];
+                for (k, truth) in truths.iter().enumerate() {
+                    if k > 0 {
+                        // The turning step's odometry errs by `error_deg`; every other is exact.
+                        // (On these noise-free scans the refinement pulls a match at the ±30°
+                        // window's edge in by some 10° more, so the errors lie beyond that.)
+                        let extra = if k == 12 { error_deg.to_radians() } else { 0.0 };
+                        odometry =
+                            odometry * (truths[k - 1].inverse() * truth) * pose(0.0, 0.0, extra);
+                    }
+                    let ranges = lidar.exact_ranges(&caster, truth, &[]);
+                    slam.process(k as f64, &(truths[0].inverse() * odometry), &ranges, None);
+                }
+                let last = slam.trajectory().last().unwrap().pose;
+                let truth = truths[0].inverse() * truths[truths.len() - 1];
+                (
+                    (last.translation.vector - truth.translation.vector).norm(),
+                    (last.rotation.inverse() * truth.rotation)
+                        .angle()
+                        .abs()
+                        .to_degrees(),
+                )
+            };
+            let (without_m, without_deg) = run(false);
+            assert!(
+                without_deg > 5.0 || without_m > 0.3,
+                "{error_deg}°: the ±30° window alone ends {without_m} m, {without_deg}° off"
+            );
+            let (with_m, with_deg) = run(true);
+            assert!(
+                with_m < 0.05 && with_deg < 1.0,
+                "{error_deg}°: with the wide search {with_m} m, {with_deg}° off"
+            );
+        }
     }
 
     #[test]

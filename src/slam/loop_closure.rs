@@ -146,6 +146,11 @@ struct Submap {
 const SUBMAP_FIELD_DEPTH: usize = 6;
 /// Cells around a submap's beams.
 const SUBMAP_MARGIN_M: f64 = 1.0;
+/// Submaps whose fields hold their exact window maxima (the most recently searched): they make the
+/// branch and bound ten times faster than the block pyramid's bounds (Intel: 39 s of search to
+/// 3.3 s), but cost the field's memory once per level, too much to keep for every submap of a
+/// building.
+const FROZEN_SUBMAPS: usize = 8;
 
 /// The back end of one robot's SLAM.
 #[derive(Debug, Clone)]
@@ -165,6 +170,8 @@ pub struct BackEnd {
     closures: Vec<Closure>,
     stats: BackEndStats,
     hits: Vec<usize>,
+    /// The submaps whose fields are frozen, least recently searched first.
+    frozen: Vec<usize>,
 }
 
 impl BackEnd {
@@ -199,6 +206,7 @@ impl BackEnd {
             closures: Vec::new(),
             stats: BackEndStats::default(),
             hits: Vec::new(),
+            frozen: Vec::new(),
         }
     }
 
@@ -350,6 +358,22 @@ impl BackEnd {
         self.open_submap = last + 1;
     }
 
+    /// Makes submap `k`'s field frozen for a search, thawing the least recently searched one when
+    /// too many are. Frozen or not, the bounds are upper bounds, so the best score found is the
+    /// same; only among equal scores can the pick differ.
+    fn freeze_for_search(&mut self, k: usize) {
+        if let Some(at) = self.frozen.iter().position(|&f| f == k) {
+            self.frozen.remove(at);
+        } else {
+            self.submaps[k].field.freeze();
+            if self.frozen.len() == FROZEN_SUBMAPS {
+                let oldest = self.frozen.remove(0);
+                self.submaps[oldest].field.thaw();
+            }
+        }
+        self.frozen.push(k);
+    }
+
     /// Searches the nearest eligible submaps for scan `index`; returns whether a closure found
     /// asks for a correction now.
     fn search(&mut self, index: usize, points: &[Point2<f64>]) -> bool {
@@ -386,6 +410,7 @@ impl BackEnd {
         let mut urgent = false;
         for (_, k) in candidates {
             self.stats.searches += 1;
+            self.freeze_for_search(k);
             let submap = &self.submaps[k];
             let prior = self.graph.pose(submap.anchor).inverse() * here;
             let Some(m) = self
