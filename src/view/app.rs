@@ -433,8 +433,22 @@ impl ViewerApp {
 
 impl eframe::App for ViewerApp {
     fn logic(&mut self, ctx: &egui::Context, frame: &mut eframe::Frame) {
+        self.logic_pass(ctx, frame.info().cpu_usage);
+    }
+
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        self.ui_pass(ui);
+    }
+}
+
+// The passes take an egui context and a Ui, not eframe's Frame, so that the tests drive the app
+// through egui alone: kittest's eframe harness would bring accesskit's D-Bus stack into the test
+// build, whose proc-macro features then rebuild every dependency a second time in CI.
+impl ViewerApp {
+    /// What happens before drawing: frame timing, finished screenshots, the automatic screenshot.
+    pub fn logic_pass(&mut self, ctx: &egui::Context, cpu_seconds: Option<f32>) {
         self.frames.tick();
-        self.frame_ms = frame.info().cpu_usage.map(|s| s * 1e3);
+        self.frame_ms = cpu_seconds.map(|s| s * 1e3);
         while let Ok(result) = self.shots.1.try_recv() {
             self.notice = match result {
                 Ok(p) => format!("screenshot saved: {}", p.display()),
@@ -460,7 +474,8 @@ impl eframe::App for ViewerApp {
         }
     }
 
-    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+    /// Draws the window and then advances the model by the frame's time.
+    pub fn ui_pass(&mut self, ui: &mut egui::Ui) {
         let ctx = ui.ctx().clone();
         egui::Panel::top("controls").show(ui, |ui| self.controls(ui, &ctx));
         egui::Panel::right("side")
