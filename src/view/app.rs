@@ -445,6 +445,14 @@ impl eframe::App for ViewerApp {
 // through egui alone: kittest's eframe harness would bring accesskit's D-Bus stack into the test
 // build, whose proc-macro features then rebuild every dependency a second time in CI.
 impl ViewerApp {
+    /// One frame as eframe runs it (the logic pass, then the drawing) in a `Ui` of egui's own: how
+    /// the tests and benchmarks drive the app.
+    pub fn frame(&mut self, ui: &mut egui::Ui) {
+        let ctx = ui.ctx().clone();
+        self.logic_pass(&ctx, None);
+        self.ui_pass(ui);
+    }
+
     /// What happens before drawing: frame timing, finished screenshots, the automatic screenshot.
     pub fn logic_pass(&mut self, ctx: &egui::Context, cpu_seconds: Option<f32>) {
         self.frames.tick();
