@@ -101,7 +101,7 @@ pub enum Command {
         #[arg(long)]
         tf: bool,
         /// Output directory (map.yaml + image, trajectory.csv, odometry.csv, slam.json,
-        /// slam.png); replaced on success.
+        /// slam.png, slam.svg); replaced on success.
         #[arg(long, default_value = "slam-out")]
         out: PathBuf,
         /// Perturb the log's poses with the odometry motion model: α1,α2,α3,α4.

@@ -11,7 +11,7 @@ use crate::grid::{MapServerMap, OccupancyGrid};
 use crate::io::atomic::{StagedDir, write_json};
 use crate::io::limits::ReadLimits;
 use crate::io::{carmen, scan_log, trajectory_csv};
-use crate::pictures::{Picture, ROBOT_COLOURS, known_part, save_png};
+use crate::pictures::{Picture, ROBOT_COLOURS, known_part};
 use crate::pose::Pose2;
 use crate::pose::{pose, position};
 use crate::ros2::{Bag, BagTopics, OdometrySource, is_bag, read_scans};
@@ -285,7 +285,7 @@ fn slam_picture(
     estimate: &[Pose2],
     reference: &[Pose2],
     closures: &[Closure],
-) -> image::RgbImage {
+) -> Picture {
     let mut picture = Picture::new(known_part(map, 10));
     picture.map(map, &Pose2::identity());
     picture.trajectory(reference, [150, 150, 150], "log poses");
@@ -297,7 +297,7 @@ fn slam_picture(
     if !segments.is_empty() {
         picture.segments(&segments, ROBOT_COLOURS[2], "closures");
     }
-    picture.finish("mrmap slam: map, trajectory, loop closures")
+    picture
 }
 
 /// Runs SLAM over `log` and writes `map.yaml` + image, `trajectory.csv` and `slam.json` and
@@ -360,8 +360,8 @@ pub fn replay(log: &Path, opts: &ReplayOptions) -> Result<ReplayReport> {
         loop_closure: slam.back_end_stats(),
         closures: slam.closures().to_vec(),
     };
-    save_png(
-        &slam_picture(map, &estimate, &reference, slam.closures()),
+    slam_picture(map, &estimate, &reference, slam.closures()).save_with_svg(
+        "mrmap slam: map, trajectory, loop closures",
         &staged.path("slam.png")?,
     )?;
     write_json(&staged.path("slam.json")?, &report)?;

@@ -2,8 +2,8 @@
 //! walls red, missed walls blue); a map with trajectories and final poses, one colour per robot.
 //! Each carries a legend and a scale bar. Rows are drawn top down (north up), as map_server does.
 
-pub mod font;
 pub mod plot;
+pub mod text;
 
 use crate::error::Result;
 use crate::grid::distance::squared_distance_transform;
@@ -11,10 +11,10 @@ use crate::grid::resample::PlacedGrid;
 use crate::grid::{CellState, GridGeometry, OccupancyGrid};
 use crate::io::atomic::write_file_atomically;
 use crate::pose::{Pose2, xy_theta};
-use font::{draw_text, text_height, text_width};
 use image::{Rgb, RgbImage};
 use nalgebra::Point2;
 use std::path::Path;
+use text::{draw_text, line_height, text_width};
 
 /// Colours of robots, in order (robot_0 red, robot_1 blue, robot_2 green, as in the seed's figures).
 pub const ROBOT_COLOURS: [[u8; 3]; 6] = [
@@ -32,7 +32,9 @@ const WALL: [u8; 3] = [0, 0, 0];
 const TRUTH_WALL: [u8; 3] = [150, 150, 150];
 const SPURIOUS: [u8; 3] = [230, 0, 0];
 const MISSED: [u8; 3] = [0, 90, 255];
-const MARGIN_BOTTOM: u32 = 34;
+const MARGIN_BOTTOM: u32 = 46;
+const LEGEND_PX: f32 = 14.0;
+const TITLE_PX: f32 = 12.0;
 
 /// A picture being drawn: the image and the grid its pixels stand for.
 pub struct Picture {
@@ -41,6 +43,24 @@ pub struct Picture {
     /// Image pixels per cell (cells are enlarged so that small maps stay legible).
     zoom: u32,
     legend: Vec<([u8; 3], String)>,
+    /// What is drawn over the map (trajectories, poses, segments), kept as vectors until the
+    /// picture is finished: rasterised for the PNG, written as paths for the SVG.
+    strokes: Vec<Stroke>,
+}
+
+/// A line or circle over the map, in image pixels.
+#[derive(Debug, Clone)]
+enum Stroke {
+    Polyline {
+        points: Vec<(f64, f64)>,
+        colour: [u8; 3],
+        width: i64,
+    },
+    Circle {
+        centre: (f64, f64),
+        radius: f64,
+        colour: [u8; 3],
+    },
 }
 
 impl Picture {
@@ -57,6 +77,7 @@ impl Picture {
             geometry,
             zoom,
             legend: Vec::new(),
+            strokes: Vec::new(),
         };
         for row in 0..geometry.height() {
             for col in 0..geometry.width() {
@@ -155,25 +176,25 @@ impl Picture {
             let (u, v) = geometry.to_cell_coords(&crate::pose::position(p));
             (u * zoom, (geometry.height() as f64 - v) * zoom)
         };
-        let pts: Vec<(f64, f64)> = poses.iter().map(to_px).collect();
-        for w in pts.windows(2) {
-            self.line(w[0], w[1], colour, 1);
-        }
+        self.strokes.push(Stroke::Polyline {
+            points: poses.iter().map(to_px).collect(),
+            colour,
+            width: 1,
+        });
         if let Some(last) = poses.last() {
             let (x, y) = to_px(last);
             let (_, _, th) = xy_theta(last);
             let r = (0.2 / self.geometry.resolution() * self.zoom as f64).max(4.0);
-            for k in 0..24 {
-                let a0 = k as f64 / 24.0 * std::f64::consts::TAU;
-                let a1 = (k + 1) as f64 / 24.0 * std::f64::consts::TAU;
-                self.line(
-                    (x + r * a0.cos(), y - r * a0.sin()),
-                    (x + r * a1.cos(), y - r * a1.sin()),
-                    colour,
-                    2,
-                );
-            }
-            self.line((x, y), (x + r * th.cos(), y - r * th.sin()), colour, 2);
+            self.strokes.push(Stroke::Circle {
+                centre: (x, y),
+                radius: r,
+                colour,
+            });
+            self.strokes.push(Stroke::Polyline {
+                points: vec![(x, y), (x + r * th.cos(), y - r * th.sin())],
+                colour,
+                width: 2,
+            });
         }
         self.legend.push((colour, label.to_string()));
         self
@@ -193,7 +214,11 @@ impl Picture {
             (u * zoom, (geometry.height() as f64 - v) * zoom)
         };
         for (a, b) in segments {
-            self.line(to_px(a), to_px(b), colour, 1);
+            self.strokes.push(Stroke::Polyline {
+                points: vec![to_px(a), to_px(b)],
+                colour,
+                width: 1,
+            });
         }
         self.legend.push((colour, label.to_string()));
         self
@@ -222,45 +247,204 @@ impl Picture {
         }
     }
 
+    fn rasterise_strokes(&mut self) {
+        for stroke in std::mem::take(&mut self.strokes) {
+            match stroke {
+                Stroke::Polyline {
+                    points,
+                    colour,
+                    width,
+                } => {
+                    for w in points.windows(2) {
+                        self.line(w[0], w[1], colour, width);
+                    }
+                }
+                Stroke::Circle {
+                    centre: (x, y),
+                    radius: r,
+                    colour,
+                } => {
+                    for k in 0..24 {
+                        let a0 = k as f64 / 24.0 * std::f64::consts::TAU;
+                        let a1 = (k + 1) as f64 / 24.0 * std::f64::consts::TAU;
+                        self.line(
+                            (x + r * a0.cos(), y - r * a0.sin()),
+                            (x + r * a1.cos(), y - r * a1.sin()),
+                            colour,
+                            2,
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// Writes the picture as PNG to `png` and, beside it with the extension `.svg`, as SVG: the
+    /// map an embedded image, the trajectories, poses, scale bar, legend and title vectors.
+    pub fn save_with_svg(self, title: &str, png: &Path) -> Result<()> {
+        let svg = self.svg(title, png)?;
+        save_png(&self.finish(title), png)?;
+        write_file_atomically(&png.with_extension("svg"), svg.as_bytes())
+    }
+
+    /// The SVG text of the picture (see [`Picture::save_with_svg`]); `png` names it in errors.
+    fn svg(&self, title: &str, png: &Path) -> Result<String> {
+        use base64::Engine;
+        use std::fmt::Write;
+        let (w, h) = (self.img.width(), self.img.height() - MARGIN_BOTTOM);
+        let map = image::imageops::crop_imm(&self.img, 0, 0, w, h).to_image();
+        let mut bytes = Vec::new();
+        map.write_to(
+            &mut std::io::Cursor::new(&mut bytes),
+            image::ImageFormat::Png,
+        )
+        .map_err(|e| crate::Error::output(png, std::io::Error::other(e)))?;
+        let rgb = |c: [u8; 3]| format!("rgb({},{},{})", c[0], c[1], c[2]);
+        let mut out = String::new();
+        let total = self.img.height();
+        // Writing into a String cannot fail.
+        let _ = writeln!(
+            out,
+            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{total}" viewBox="0 0 {w} {total}" font-family="DejaVu Sans, sans-serif">"#
+        );
+        let _ = writeln!(out, r#"<rect width="{w}" height="{total}" fill="white"/>"#);
+        let _ = writeln!(
+            out,
+            r#"<image width="{w}" height="{h}" style="image-rendering:pixelated" href="data:image/png;base64,{}"/>"#,
+            base64::engine::general_purpose::STANDARD.encode(&bytes)
+        );
+        for stroke in &self.strokes {
+            match stroke {
+                Stroke::Polyline {
+                    points,
+                    colour,
+                    width,
+                } => {
+                    let pts: Vec<String> = points
+                        .iter()
+                        .map(|(x, y)| format!("{x:.1},{y:.1}"))
+                        .collect();
+                    let _ = writeln!(
+                        out,
+                        r#"<polyline points="{}" fill="none" stroke="{}" stroke-width="{width}" stroke-linejoin="round"/>"#,
+                        pts.join(" "),
+                        rgb(*colour)
+                    );
+                }
+                Stroke::Circle {
+                    centre: (x, y),
+                    radius,
+                    colour,
+                } => {
+                    let _ = writeln!(
+                        out,
+                        r#"<circle cx="{x:.1}" cy="{y:.1}" r="{radius:.1}" fill="none" stroke="{}" stroke-width="2"/>"#,
+                        rgb(*colour)
+                    );
+                }
+            }
+        }
+        let y = h + 5;
+        let row = line_height(LEGEND_PX);
+        let baseline = |top: u32, px: f32| top as f32 + px * 0.93;
+        let bar = self.scale_bar();
+        let _ = writeln!(
+            out,
+            r#"<rect x="4" y="{}" width="{}" height="3" fill="black"/>"#,
+            y + row + 1,
+            bar.pixels.min(w - 4)
+        );
+        let esc = |t: &str| {
+            t.replace('&', "&amp;")
+                .replace('<', "&lt;")
+                .replace('>', "&gt;")
+        };
+        let _ = writeln!(
+            out,
+            r#"<text x="4" y="{:.1}" font-size="{LEGEND_PX}">{}</text>"#,
+            baseline(y, LEGEND_PX),
+            esc(&bar.label)
+        );
+        let mut x = 4 + bar.pixels.max(text_width(&bar.label, LEGEND_PX)) + 14;
+        for (colour, label) in &self.legend {
+            let _ = writeln!(
+                out,
+                r#"<rect x="{x}" y="{}" width="10" height="{}" fill="{}"/>"#,
+                y + 3,
+                row - 5,
+                rgb(*colour)
+            );
+            let _ = writeln!(
+                out,
+                r#"<text x="{}" y="{:.1}" font-size="{LEGEND_PX}">{}</text>"#,
+                x + 14,
+                baseline(y, LEGEND_PX),
+                esc(label)
+            );
+            x += 14 + text_width(label, LEGEND_PX) + 12;
+        }
+        let _ = writeln!(
+            out,
+            r#"<text x="4" y="{:.1}" font-size="{TITLE_PX}" fill="rgb(60,60,60)">{}</text>"#,
+            baseline(y + row + 7, TITLE_PX),
+            esc(title)
+        );
+        out.push_str("</svg>\n");
+        Ok(out)
+    }
+
     /// The finished image: the map, then a strip with the scale bar and the legend.
     pub fn finish(mut self, title: &str) -> RgbImage {
+        self.rasterise_strokes();
         let h = self.img.height() - MARGIN_BOTTOM;
-        let scale = 2;
-        let y = h + 6;
-        // The scale bar: the largest of 0.5, 1, 2, 5, 10 m that fits in a fifth of the width.
+        let y = h + 5;
+        let bar = self.scale_bar();
+        let row = line_height(LEGEND_PX);
+        for dx in 0..bar.pixels.min(self.img.width() - 4) {
+            for dy in 0..3 {
+                self.img.put_pixel(4 + dx, y + row + 1 + dy, Rgb([0, 0, 0]));
+            }
+        }
+        draw_text(&mut self.img, 4, y, &bar.label, LEGEND_PX, [0, 0, 0]);
+        let mut x = 4 + bar.pixels.max(text_width(&bar.label, LEGEND_PX)) + 14;
+        for (colour, label) in std::mem::take(&mut self.legend) {
+            for dy in 3..row - 2 {
+                for dx in 0..10 {
+                    if x + dx < self.img.width() {
+                        self.img.put_pixel(x + dx, y + dy, Rgb(colour));
+                    }
+                }
+            }
+            draw_text(&mut self.img, x + 14, y, &label, LEGEND_PX, [0, 0, 0]);
+            x += 14 + text_width(&label, LEGEND_PX) + 12;
+        }
+        draw_text(&mut self.img, 4, y + row + 7, title, TITLE_PX, [60, 60, 60]);
+        self.img
+    }
+
+    /// The scale bar: the largest of 0.5, 1, 2, 5, 10, 20, 50 m that fits in a fifth of the
+    /// picture's width.
+    fn scale_bar(&self) -> ScaleBar {
         let px_per_m = self.zoom as f64 / self.geometry.resolution();
         let fit = self.img.width() as f64 / 5.0;
         let metres = [0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0]
             .into_iter()
             .rfind(|m| m * px_per_m <= fit)
             .unwrap_or(0.5);
-        let bar = (metres * px_per_m).round().max(1.0) as u32;
-        for dx in 0..bar.min(self.img.width() - 4) {
-            for dy in 0..3 {
-                self.img.put_pixel(4 + dx, y + 12 + dy, Rgb([0, 0, 0]));
-            }
+        ScaleBar {
+            pixels: (metres * px_per_m).round().max(1.0) as u32,
+            label: if metres < 1.0 {
+                format!("{metres} m")
+            } else {
+                format!("{metres:.0} m")
+            },
         }
-        let label = if metres < 1.0 {
-            format!("{metres} m")
-        } else {
-            format!("{metres:.0} m")
-        };
-        draw_text(&mut self.img, 4, y, &label, scale, [0, 0, 0]);
-        let mut x = 4 + bar.max(text_width(&label, scale)) + 12;
-        for (colour, text) in std::mem::take(&mut self.legend) {
-            for dy in 0..text_height(scale) {
-                for dx in 0..8 {
-                    if x + dx < self.img.width() {
-                        self.img.put_pixel(x + dx, y + dy, Rgb(colour));
-                    }
-                }
-            }
-            draw_text(&mut self.img, x + 11, y, &text, scale, [0, 0, 0]);
-            x += 11 + text_width(&text, scale) + 10;
-        }
-        draw_text(&mut self.img, 4, y + 18, title, 1, [60, 60, 60]);
-        self.img
     }
+}
+
+struct ScaleBar {
+    pixels: u32,
+    label: String,
 }
 
 /// Writes `img` as PNG to `path`, atomically.

@@ -2,19 +2,17 @@
 //! picture and pairs, and the plot of the global map's quality over time.
 
 use super::record::Recorder;
-use super::report::{GlobalReport, JsonPose, MergeLine, TimelinePoint};
+use super::report::{GlobalReport, JsonPose, MergeLine};
 use crate::error::Result;
 use crate::exchange::{Exchange, MergedView, MergerId};
 use crate::grid::{MapServerMap, OccupancyGrid};
 use crate::io::atomic::StagedDir;
 use crate::merge::FusionRule;
-use crate::pictures::plot::{Series, step_plot};
 use crate::pictures::{Picture, ROBOT_COLOURS, known_part, save_png};
 use crate::pose::Pose2;
 use crate::robot::RobotAgent;
 use crate::scenario::ExchangePolicy;
 use crate::score::{score_map, transform_error};
-use std::path::Path;
 
 /// A robot's merged map and the robots it holds.
 pub(super) type Merged = Option<(Vec<usize>, OccupancyGrid)>;
@@ -244,51 +242,4 @@ fn line(
         overlap_cells: best.map(|h| h.overlap_cells),
         millis,
     }
-}
-
-/// `pictures/global_over_time.png`: each merger's coverage (solid) and occupied F1 (dashed).
-pub(super) fn write_timeline_plot(
-    dir: &Path,
-    timeline: &[TimelinePoint],
-    names: &[String],
-    end: f64,
-) -> Result<()> {
-    let mut mergers: Vec<&str> = timeline.iter().map(|t| t.by.as_str()).collect();
-    mergers.sort();
-    mergers.dedup();
-    let mut series = Vec::new();
-    for m in mergers {
-        let colour = names
-            .iter()
-            .position(|n| n == m)
-            .map_or([0, 0, 0], |i| ROBOT_COLOURS[i % ROBOT_COLOURS.len()]);
-        let points = |f: fn(&TimelinePoint) -> f64| -> Vec<(f64, f64)> {
-            timeline
-                .iter()
-                .filter(|t| t.by == m)
-                .map(|t| (t.time, f(t)))
-                .collect()
-        };
-        series.push(Series {
-            label: format!("{m} coverage"),
-            colour,
-            dashed: false,
-            points: points(|t| t.coverage),
-        });
-        series.push(Series {
-            label: format!("{m} f1"),
-            colour,
-            dashed: true,
-            points: points(|t| t.occupied_f1),
-        });
-    }
-    let title = if series.is_empty() {
-        "no merged map was published during the run"
-    } else {
-        "merged maps over time: coverage (solid) and occupied f1 (dashed)"
-    };
-    save_png(
-        &step_plot(&series, end, title),
-        &dir.join("global_over_time.png"),
-    )
 }

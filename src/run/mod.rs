@@ -3,6 +3,7 @@
 //! directory (truth map, trajectories, scan log, maps, events, pictures, report).
 
 mod global;
+mod plots;
 mod record;
 mod report;
 
@@ -228,7 +229,16 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         crate::exchange::events::to_json_lines(&events).as_bytes(),
     )?;
     let sim_seconds = sim.time();
-    global::write_timeline_plot(&pictures, &recorder.timeline, &names, sim_seconds)?;
+    plots::write_all(
+        &pictures,
+        &names,
+        robots,
+        &truth_at_scans,
+        &events,
+        &recorder.timeline,
+        &recorder.merges,
+        sim_seconds,
+    )?;
     let count = |f: fn(&Event) -> bool| events.iter().filter(|e| f(e)).count();
     let exchange_report = ExchangeReport {
         policy: exchange.policy().name().to_string(),
@@ -326,8 +336,8 @@ fn write_pictures(
         let mut p = Picture::new(crate::pictures::known_part(&maps[i], 10));
         p.map(&maps[i], &Pose2::identity())
             .trajectory(&poses, colour, &format!("{name} slam"));
-        save_png(
-            &p.finish(&format!("{name}: own map, own frame")),
+        p.save_with_svg(
+            &format!("{name}: own map, own frame"),
             &dir.join(format!("{name}_map.png")),
         )?;
         let mut p = Picture::new(*truth.geometry());
@@ -342,8 +352,8 @@ fn write_pictures(
     for (i, name) in names.iter().enumerate() {
         p.trajectory(&true_paths[i], ROBOT_COLOURS[i % ROBOT_COLOURS.len()], name);
     }
-    save_png(
-        &p.finish("truth with true trajectories"),
+    p.save_with_svg(
+        "truth with true trajectories",
         &dir.join("truth_trajectories.png"),
     )
 }
