@@ -202,6 +202,10 @@ pub enum Command {
         /// on the same pairs (scripts/mexplore_compare.py).
         #[arg(long)]
         save_cases: Option<PathBuf>,
+        /// Draw the outcomes per overlap band (outcomes_by_band.png, .svg) and the ten worst
+        /// cases, A, B and the merge side by side (worst_cases.png), into this folder.
+        #[arg(long)]
+        picture: Option<PathBuf>,
     },
     /// Align and merge map_server maps (YAML + PGM/PNG) into one, in the first map's frame.
     Merge {

@@ -253,6 +253,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             odom_noise,
             save_cases,
             rigid,
+            picture,
         }) => {
             let options = mrmap::merge::command::align_options(ambiguity_ratio, rigid)?;
             let real = logs.is_some() || floorplans.is_some();
@@ -279,7 +280,14 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                     align: options,
                 };
                 let (pieces, cases) = log_pieces_of(&dir, &real)?;
-                evaluate_pieces(&pieces, &cases, &options, json, save_cases)?;
+                evaluate_pieces(
+                    &pieces,
+                    &cases,
+                    &options,
+                    json,
+                    save_cases,
+                    picture.as_deref(),
+                )?;
             } else if let Some(dir) = floorplans {
                 if robots < 2 {
                     return Err(mrmap::Error::bad_input(
@@ -296,9 +304,24 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                     align: options,
                 };
                 let (pieces, cases) = floorplan_maps_of(&dir, &tours)?;
-                evaluate_pieces(&pieces, &cases, &options, json, save_cases)?;
+                evaluate_pieces(
+                    &pieces,
+                    &cases,
+                    &options,
+                    json,
+                    save_cases,
+                    picture.as_deref(),
+                )?;
             } else {
-                evaluate_merge(per_band, different, seed, data, json, &options)?
+                evaluate_merge(
+                    per_band,
+                    different,
+                    seed,
+                    data,
+                    json,
+                    picture.as_deref(),
+                    &options,
+                )?
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -449,6 +472,7 @@ fn evaluate_merge(
     seed: u64,
     data: Option<PathBuf>,
     json: Option<PathBuf>,
+    picture: Option<&Path>,
     options: &mrmap::merge::AlignOptions,
 ) -> anyhow::Result<()> {
     use mrmap::merge::evaluation::{
@@ -528,6 +552,9 @@ fn evaluate_merge(
     println!(
         "indist.: another transform fits the two maps at least as well as the answer; rate*: success share of the other cases"
     );
+    if let Some(dir) = picture {
+        mrmap::evaluate::pictures::of_views(dir, &all, &results, &summary)?;
+    }
     if let Some(path) = json {
         mrmap::io::atomic::write_json(
             &path,
@@ -597,6 +624,7 @@ fn evaluate_pieces(
     align: &mrmap::merge::AlignOptions,
     json: Option<PathBuf>,
     save_cases: Option<PathBuf>,
+    picture: Option<&Path>,
 ) -> anyhow::Result<()> {
     use mrmap::evaluate::log_pieces::{self, RealCaseResult, run_case, summarise_by};
     use mrmap::merge::evaluation::Outcome;
@@ -673,6 +701,16 @@ fn evaluate_pieces(
     }
     if let Some(dir) = save_cases {
         log_pieces::save_cases(&dir, pieces, cases, &results)?;
+    }
+    if let Some(dir) = picture {
+        mrmap::evaluate::pictures::of_pieces(
+            dir,
+            "SLAM-made partial maps",
+            pieces,
+            cases,
+            &results,
+            &by_band,
+        )?;
     }
     if let Some(path) = json {
         let fits: Vec<_> = pieces

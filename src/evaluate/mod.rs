@@ -3,3 +3,4 @@
 
 pub mod floorplan_tours;
 pub mod log_pieces;
+pub mod pictures;

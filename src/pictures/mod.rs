@@ -393,6 +393,14 @@ impl Picture {
         Ok(out)
     }
 
+    /// The map and what is drawn over it, without the strip of scale bar, legend and title (for
+    /// a gallery, which captions its pictures itself).
+    pub fn finish_bare(mut self) -> RgbImage {
+        self.rasterise_strokes();
+        let (w, h) = (self.img.width(), self.img.height() - MARGIN_BOTTOM);
+        image::imageops::crop_imm(&self.img, 0, 0, w, h).to_image()
+    }
+
     /// The finished image: the map, then a strip with the scale bar and the legend.
     pub fn finish(mut self, title: &str) -> RgbImage {
         self.rasterise_strokes();

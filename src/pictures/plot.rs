@@ -422,6 +422,113 @@ fn cross<C>(p: C, c: RGBColor) -> Cross<C, i32> {
     Cross::new(p, 5, ShapeStyle::from(&c).stroke_width(2))
 }
 
+/// Bars: for each category (an overlap band) one bar per group (success, wrong, refused), side
+/// by side.
+#[derive(Debug, Clone)]
+pub struct BarChart {
+    /// Title.
+    pub title: String,
+    /// The quantity, with its unit.
+    pub y_label: String,
+    /// Category names, left to right.
+    pub categories: Vec<String>,
+    /// Each group's label, colour and value per category.
+    pub groups: Vec<(String, [u8; 3], Vec<f64>)>,
+}
+
+/// Writes `chart` as `<stem>.png` and `<stem>.svg`, each atomically.
+pub fn save_bar_chart(chart: &BarChart, stem: &Path) -> Result<()> {
+    let size = (WIDTH, TITLE_HEIGHT + PANEL_HEIGHT + 40);
+    let png = stem.with_extension("png");
+    let mut buffer = vec![255u8; (size.0 * size.1 * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buffer, size).into_drawing_area();
+        draw_bars(&root, chart)
+            .and_then(|_| root.present().map_err(|e| e.to_string()))
+            .map_err(|e| Error::output(&png, std::io::Error::other(e)))?;
+    }
+    let img = RgbImage::from_raw(size.0, size.1, buffer)
+        .ok_or_else(|| Error::output(&png, std::io::Error::other("wrong buffer size")))?;
+    save_png(&img, &png)?;
+    let svg_path = stem.with_extension("svg");
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        draw_bars(&root, chart)
+            .and_then(|_| root.present().map_err(|e| e.to_string()))
+            .map_err(|e| Error::output(&svg_path, std::io::Error::other(e)))?;
+    }
+    write_file_atomically(&svg_path, svg.as_bytes())
+}
+
+fn draw_bars<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    chart: &BarChart,
+) -> std::result::Result<(), String> {
+    register_font();
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(err)?;
+    let titled = root
+        .titled(&chart.title, ("sans-serif", 20).into_font().color(&BLACK))
+        .map_err(err)?;
+    let (area, legend) = titled.split_horizontally(WIDTH - LEGEND_WIDTH);
+    let n = chart.categories.len().max(1);
+    let top = chart
+        .groups
+        .iter()
+        .flat_map(|g| g.2.iter().copied())
+        .fold(1.0f64, f64::max);
+    let categories = chart.categories.clone();
+    let name = move |v: &f64| {
+        let i = (v - 0.5).round();
+        if (v - 0.5 - i).abs() < 1e-6 && i >= 0.0 {
+            categories.get(i as usize).cloned().unwrap_or_default()
+        } else {
+            String::new()
+        }
+    };
+    let mut c = ChartBuilder::on(&area)
+        .margin_left(8)
+        .margin_right(12)
+        .margin_top(8)
+        .x_label_area_size(40)
+        .y_label_area_size(64)
+        .build_cartesian_2d(0.0..n as f64, 0.0..top * 1.1)
+        .map_err(err)?;
+    c.configure_mesh()
+        .disable_x_mesh()
+        .x_labels(2 * n + 1)
+        .x_label_formatter(&name)
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .y_desc(chart.y_label.as_str())
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 15))
+        .light_line_style(RGBColor(238, 238, 238))
+        .bold_line_style(RGBColor(205, 205, 205))
+        .draw()
+        .map_err(err)?;
+    let k = chart.groups.len().max(1) as f64;
+    let width = 0.8 / k;
+    for (g, (_, rgb, values)) in chart.groups.iter().enumerate() {
+        let fill = colour(*rgb).filled();
+        c.draw_series(values.iter().enumerate().map(|(i, &v)| {
+            let x0 = i as f64 + 0.1 + g as f64 * width;
+            Rectangle::new([(x0, 0.0), (x0 + width * 0.92, v)], fill)
+        }))
+        .map_err(err)?;
+    }
+    let labels: Vec<Series> = chart
+        .groups
+        .iter()
+        .map(|(label, rgb, _)| {
+            Series::line(label.clone(), *rgb, Line::None, Vec::new()).with_marker(Marker::Dot)
+        })
+        .collect();
+    let refs: Vec<&Series> = labels.iter().collect();
+    draw_legend(&legend, &refs).map_err(err)?;
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
