@@ -16,31 +16,7 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Run a scenario headless to its end and write its outputs.
-    Run {
-        /// Scenario file (TOML), a Stage worldfile (`.world`), or the name of a built-in scenario
-        /// (arena1-two, classroom-two, classroom-three, two-rooms).
-        scenario: PathBuf,
-        /// Output directory; replaced when the run succeeds.
-        #[arg(long, default_value = "out")]
-        out: PathBuf,
-        /// Seed of every random source (overrides the scenario's).
-        #[arg(long)]
-        seed: Option<u64>,
-        /// Simulated seconds (overrides the scenario's).
-        #[arg(long, allow_negative_numbers = true)]
-        duration: Option<f64>,
-        /// No progress bar.
-        #[arg(long, short)]
-        quiet: bool,
-        /// For a Stage worldfile: a partial scenario TOML adding what worlds do not hold
-        /// (scripts, SLAM, exchange); default `X.toml` beside `X.world` if it exists.
-        #[arg(long = "with", value_name = "TOML")]
-        sidecar: Option<PathBuf>,
-        /// Also record the run as a rosbag2 MCAP bag (scans, odometry, truth, tf, maps, /clock)
-        /// that rviz2, Foxglove and `ros2 bag play` open.
-        #[arg(long, value_name = "BAG.mcap")]
-        bag: Option<PathBuf>,
-    },
+    Run(RunArgs),
     /// Write the scenario a Stage worldfile amounts to, to see and edit what was understood.
     Convert {
         /// The worldfile (`.world`).
@@ -54,193 +30,16 @@ pub enum Command {
     },
     /// Open a scenario in a window: watch the robots, drive one with the arrow keys or WASD,
     /// merge, save maps and screenshots (needs a build with `--features viewer` and a display).
-    View {
-        /// Scenario file (TOML), or the name of a built-in scenario.
-        scenario: PathBuf,
-        /// Where "Save maps" and "Screenshot" write.
-        #[arg(long, default_value = "view")]
-        out: PathBuf,
-        /// Seed of every random source (overrides the scenario's).
-        #[arg(long)]
-        seed: Option<u64>,
-        /// Simulated seconds per wall-clock second.
-        #[arg(long, default_value_t = 1.0)]
-        speed: f64,
-        /// Start playing at once.
-        #[arg(long)]
-        play: bool,
-        /// Save a screenshot to this PNG once `--at` simulated seconds have passed, then close.
-        #[arg(long)]
-        screenshot: Option<PathBuf>,
-        /// Simulated seconds before `--screenshot` (it plays until then).
-        #[arg(long, default_value_t = 0.0)]
-        at: f64,
-        /// Show this map_server map as the global map (in the first robot's frame) until a merge
-        /// replaces it, e.g. one merged offline.
-        #[arg(long)]
-        global: Option<PathBuf>,
-        /// Refuse a `--global` map larger than this many cells.
-        #[arg(long, default_value_t = mrmap::grid::map_server::DEFAULT_MAX_CELLS)]
-        max_cells: usize,
-        /// For a Stage worldfile: a partial scenario TOML (as `run --with`).
-        #[arg(long = "with", value_name = "TOML")]
-        sidecar: Option<PathBuf>,
-    },
+    View(ViewArgs),
     /// Grid SLAM on a recorded log: a rosbag2 bag (its folder, or a .mcap / .db3 file), an mrmap
     /// scan log or a CARMEN log (plain or .gz).
-    Slam {
-        /// The log or bag.
-        log: PathBuf,
-        /// A bag's LaserScan topic (default: the only one, or /<robot>/scan with --robot).
-        #[arg(long, value_name = "TOPIC")]
-        scan: Option<String>,
-        /// A bag's Odometry topic (default: the only one that is not a ground truth, else /tf).
-        #[arg(long, value_name = "TOPIC", conflicts_with = "tf")]
-        odom: Option<String>,
-        /// Take a bag's odometry from /tf: the transform that moves the laser's base frame.
-        #[arg(long)]
-        tf: bool,
-        /// Output directory (map.yaml + image, trajectory.csv, odometry.csv, slam.json,
-        /// slam.png, slam.svg); replaced on success.
-        #[arg(long, default_value = "slam-out")]
-        out: PathBuf,
-        /// Perturb the log's poses with the odometry motion model: α1,α2,α3,α4.
-        #[arg(long, value_name = "A1,A2,A3,A4")]
-        odom_noise: Option<String>,
-        /// Seed of the perturbation.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Map cell size (m).
-        #[arg(long, default_value_t = 0.05)]
-        resolution: f64,
-        /// Robot to replay from a multi-robot mrmap log or bag (default: the first; in a bag, its
-        /// /<robot>/scan, /<robot>/odom and /<robot>/ground_truth).
-        #[arg(long)]
-        robot: Option<String>,
-        /// Readings at or beyond this range are no return (m); default from the log.
-        #[arg(long)]
-        max_range: Option<f64>,
-        /// The front end alone: no pose graph, no loop closures, matching against the whole map
-        /// (the SLAM before it closed loops, for comparison).
-        #[arg(long)]
-        no_loop_closure: bool,
-        /// Refuse a log that holds more than this many bytes (after unzipping a .gz).
-        #[arg(long, default_value_t = mrmap::io::limits::ReadLimits::default().max_bytes)]
-        max_log_bytes: u64,
-        /// Refuse a log with a line longer than this many bytes.
-        #[arg(long, default_value_t = mrmap::io::limits::ReadLimits::default().max_line_bytes)]
-        max_line_bytes: usize,
-    },
+    Slam(SlamArgs),
     /// Score a map (map_server YAML) against a ground truth.
-    Score {
-        /// The map.
-        map: PathBuf,
-        /// The ground truth (map_server YAML; `truth.yaml` of a run).
-        #[arg(long)]
-        truth: PathBuf,
-        /// Pose of the map's frame in the truth's frame: x,y,theta (m, m, rad).
-        #[arg(long, allow_hyphen_values = true, conflicts_with = "align")]
-        pose: Option<String>,
-        /// Find the pose with the merge engine instead.
-        #[arg(long)]
-        align: bool,
-        /// Write every metric as JSON.
-        #[arg(long)]
-        json: Option<PathBuf>,
-        /// Draw the map over the truth (PNG).
-        #[arg(long)]
-        picture: Option<PathBuf>,
-        /// Refuse a map or truth larger than this many cells.
-        #[arg(long, default_value_t = mrmap::grid::map_server::DEFAULT_MAX_CELLS)]
-        max_cells: usize,
-    },
+    Score(ScoreArgs),
     /// Measure the merge engine on pairs of views with a known answer (the evaluation harness).
-    EvaluateMerge {
-        /// Pairs per source, overlap band and scale.
-        #[arg(long, default_value_t = 3)]
-        per_band: usize,
-        /// Pairs of different places per source.
-        #[arg(long, default_value_t = 8)]
-        different: usize,
-        /// Seed of the cases.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Folder of shared maps (cave.png, willow-full.pgm, …); default ../shared/data/maps if present.
-        #[arg(long)]
-        data: Option<PathBuf>,
-        /// Write every case and the summary as JSON.
-        #[arg(long)]
-        json: Option<PathBuf>,
-        /// A second distinct valid transform scoring at least this share of the best makes a pair
-        /// ambiguous (not merged); lower is more cautious in repetitive buildings. In (0, 1].
-        #[arg(long, default_value_t = mrmap::merge::AlignOptions::default().ambiguity_ratio)]
-        ambiguity_ratio: f64,
-        /// Compare the maps' walls rigidly, cell for cell, without the drift tolerance (the
-        /// engine before it, for comparison).
-        #[arg(long)]
-        rigid: bool,
-        /// Measure on real partial maps instead: each CARMEN log of this folder (e.g.
-        /// ../shared/data/laser) cut into 3-4 pieces, each mapped by its own SLAM run
-        /// (--different is then per log, at most 8; --per-band and --data do not apply).
-        #[arg(long)]
-        logs: Option<PathBuf>,
-        /// Measure on partial maps made inside the simulator instead: robots on different tours
-        /// of Stage's floorplans in this folder (cave.png, autolab.png, hospital_section.png,
-        /// willow-full.pgm, e.g. ../shared/data/maps), each mapping with its own SLAM and
-        /// odometry noise (--different is then per floorplan, at most 8).
-        #[arg(long, conflicts_with = "logs")]
-        floorplans: Option<PathBuf>,
-        /// With --floorplans: robots (tours, maps) per floorplan.
-        #[arg(long, default_value_t = 4)]
-        robots: usize,
-        /// With --logs: the odometry noise of every piece (a1,a2,a3,a4); default a quarter of
-        /// 0.05,0.01,0.05,0.01. With --floorplans: every robot's; default the simulator's
-        /// 0.02,0.005,0.02,0.005.
-        #[arg(long, value_name = "A1,A2,A3,A4")]
-        odom_noise: Option<String>,
-        /// With --logs or --floorplans: write every piece map and cases.json here, for another merger to be run
-        /// on the same pairs (scripts/mexplore_compare.py).
-        #[arg(long)]
-        save_cases: Option<PathBuf>,
-        /// Draw the outcomes per overlap band (outcomes_by_band.png, .svg) and the ten worst
-        /// cases, A, B and the merge side by side (worst_cases.png), into this folder.
-        #[arg(long)]
-        picture: Option<PathBuf>,
-    },
+    EvaluateMerge(EvaluateMergeArgs),
     /// Align and merge map_server maps (YAML + PGM/PNG) into one, in the first map's frame.
-    Merge {
-        /// The maps (two or more): map_server YAML files, or BAG:TOPIC for the last
-        /// nav_msgs/OccupancyGrid on a topic of a rosbag2 bag; the first is the reference frame.
-        #[arg(required = true, num_args = 2..)]
-        maps: Vec<PathBuf>,
-        /// The merged map's YAML (its image is written beside it).
-        #[arg(long)]
-        out: PathBuf,
-        /// Write the report (transforms, pairs, hypotheses) as JSON.
-        #[arg(long)]
-        json: Option<PathBuf>,
-        /// Cell size of the merged map (m); default the finest input's.
-        #[arg(long)]
-        resolution: Option<f64>,
-        /// How overlapping cells combine.
-        #[arg(long, value_enum, default_value_t = Rule::Max)]
-        rule: Rule,
-        /// Refuse inputs larger than this many cells.
-        #[arg(long, default_value_t = mrmap::merge::command::DEFAULT_MAX_CELLS)]
-        max_cells: usize,
-        /// A guess I,J,x,y,theta: the pose of map J's frame in map I's (m, m, rad), e.g. from a
-        /// rendezvous; it seeds the search and is verified like any candidate. Repeatable.
-        #[arg(long, allow_hyphen_values = true)]
-        hint: Vec<String>,
-        /// A second distinct valid transform scoring at least this share of the best makes a pair
-        /// ambiguous (not merged); lower is more cautious in repetitive buildings. In (0, 1].
-        #[arg(long, default_value_t = mrmap::merge::AlignOptions::default().ambiguity_ratio)]
-        ambiguity_ratio: f64,
-        /// Compare the maps' walls rigidly, cell for cell, without the drift tolerance (the
-        /// engine before it, for comparison).
-        #[arg(long)]
-        rigid: bool,
-    },
+    Merge(MergeArgs),
 }
 
 /// Fusion rules on the command line.
@@ -250,4 +49,229 @@ pub enum Rule {
     Max,
     /// Bayesian: log-odds add up.
     Logodds,
+}
+
+/// The arguments of `mrmap run`.
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// Scenario file (TOML), a Stage worldfile (`.world`), or the name of a built-in scenario
+    /// (arena1-two, classroom-two, classroom-three, two-rooms).
+    pub scenario: PathBuf,
+    /// Output directory; replaced when the run succeeds.
+    #[arg(long, default_value = "out")]
+    pub out: PathBuf,
+    /// Seed of every random source (overrides the scenario's).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Simulated seconds (overrides the scenario's).
+    #[arg(long, allow_negative_numbers = true)]
+    pub duration: Option<f64>,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+    /// For a Stage worldfile: a partial scenario TOML adding what worlds do not hold
+    /// (scripts, SLAM, exchange); default `X.toml` beside `X.world` if it exists.
+    #[arg(long = "with", value_name = "TOML")]
+    pub sidecar: Option<PathBuf>,
+    /// Also record the run as a rosbag2 MCAP bag (scans, odometry, truth, tf, maps, /clock)
+    /// that rviz2, Foxglove and `ros2 bag play` open.
+    #[arg(long, value_name = "BAG.mcap")]
+    pub bag: Option<PathBuf>,
+}
+
+/// The arguments of `mrmap view`.
+#[derive(Debug, clap::Args)]
+pub struct ViewArgs {
+    /// Scenario file (TOML), or the name of a built-in scenario.
+    pub scenario: PathBuf,
+    /// Where "Save maps" and "Screenshot" write.
+    #[arg(long, default_value = "view")]
+    pub out: PathBuf,
+    /// Seed of every random source (overrides the scenario's).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Simulated seconds per wall-clock second.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Start playing at once.
+    #[arg(long)]
+    pub play: bool,
+    /// Save a screenshot to this PNG once `--at` simulated seconds have passed, then close.
+    #[arg(long)]
+    pub screenshot: Option<PathBuf>,
+    /// Simulated seconds before `--screenshot` (it plays until then).
+    #[arg(long, default_value_t = 0.0)]
+    pub at: f64,
+    /// Show this map_server map as the global map (in the first robot's frame) until a merge
+    /// replaces it, e.g. one merged offline.
+    #[arg(long)]
+    pub global: Option<PathBuf>,
+    /// Refuse a `--global` map larger than this many cells.
+    #[arg(long, default_value_t = mrmap::grid::map_server::DEFAULT_MAX_CELLS)]
+    pub max_cells: usize,
+    /// For a Stage worldfile: a partial scenario TOML (as `run --with`).
+    #[arg(long = "with", value_name = "TOML")]
+    pub sidecar: Option<PathBuf>,
+}
+
+/// The arguments of `mrmap slam`.
+#[derive(Debug, clap::Args)]
+pub struct SlamArgs {
+    /// The log or bag.
+    pub log: PathBuf,
+    /// A bag's LaserScan topic (default: the only one, or /<robot>/scan with --robot).
+    #[arg(long, value_name = "TOPIC")]
+    pub scan: Option<String>,
+    /// A bag's Odometry topic (default: the only one that is not a ground truth, else /tf).
+    #[arg(long, value_name = "TOPIC", conflicts_with = "tf")]
+    pub odom: Option<String>,
+    /// Take a bag's odometry from /tf: the transform that moves the laser's base frame.
+    #[arg(long)]
+    pub tf: bool,
+    /// Output directory (map.yaml + image, trajectory.csv, odometry.csv, slam.json,
+    /// slam.png, slam.svg); replaced on success.
+    #[arg(long, default_value = "slam-out")]
+    pub out: PathBuf,
+    /// Perturb the log's poses with the odometry motion model: α1,α2,α3,α4.
+    #[arg(long, value_name = "A1,A2,A3,A4")]
+    pub odom_noise: Option<String>,
+    /// Seed of the perturbation.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Map cell size (m).
+    #[arg(long, default_value_t = 0.05)]
+    pub resolution: f64,
+    /// Robot to replay from a multi-robot mrmap log or bag (default: the first; in a bag, its
+    /// /<robot>/scan, /<robot>/odom and /<robot>/ground_truth).
+    #[arg(long)]
+    pub robot: Option<String>,
+    /// Readings at or beyond this range are no return (m); default from the log.
+    #[arg(long)]
+    pub max_range: Option<f64>,
+    /// The front end alone: no pose graph, no loop closures, matching against the whole map
+    /// (the SLAM before it closed loops, for comparison).
+    #[arg(long)]
+    pub no_loop_closure: bool,
+    /// Refuse a log that holds more than this many bytes (after unzipping a .gz).
+    #[arg(long, default_value_t = mrmap::io::limits::ReadLimits::default().max_bytes)]
+    pub max_log_bytes: u64,
+    /// Refuse a log with a line longer than this many bytes.
+    #[arg(long, default_value_t = mrmap::io::limits::ReadLimits::default().max_line_bytes)]
+    pub max_line_bytes: usize,
+}
+
+/// The arguments of `mrmap score`.
+#[derive(Debug, clap::Args)]
+pub struct ScoreArgs {
+    /// The map.
+    pub map: PathBuf,
+    /// The ground truth (map_server YAML; `truth.yaml` of a run).
+    #[arg(long)]
+    pub truth: PathBuf,
+    /// Pose of the map's frame in the truth's frame: x,y,theta (m, m, rad).
+    #[arg(long, allow_hyphen_values = true, conflicts_with = "align")]
+    pub pose: Option<String>,
+    /// Find the pose with the merge engine instead.
+    #[arg(long)]
+    pub align: bool,
+    /// Write every metric as JSON.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Draw the map over the truth (PNG).
+    #[arg(long)]
+    pub picture: Option<PathBuf>,
+    /// Refuse a map or truth larger than this many cells.
+    #[arg(long, default_value_t = mrmap::grid::map_server::DEFAULT_MAX_CELLS)]
+    pub max_cells: usize,
+}
+
+/// The arguments of `mrmap evaluate-merge`.
+#[derive(Debug, clap::Args)]
+pub struct EvaluateMergeArgs {
+    /// Pairs per source, overlap band and scale.
+    #[arg(long, default_value_t = 3)]
+    pub per_band: usize,
+    /// Pairs of different places per source.
+    #[arg(long, default_value_t = 8)]
+    pub different: usize,
+    /// Seed of the cases.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Folder of shared maps (cave.png, willow-full.pgm, …); default ../shared/data/maps if present.
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Write every case and the summary as JSON.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// A second distinct valid transform scoring at least this share of the best makes a pair
+    /// ambiguous (not merged); lower is more cautious in repetitive buildings. In (0, 1].
+    #[arg(long, default_value_t = mrmap::merge::AlignOptions::default().ambiguity_ratio)]
+    pub ambiguity_ratio: f64,
+    /// Compare the maps' walls rigidly, cell for cell, without the drift tolerance (the
+    /// engine before it, for comparison).
+    #[arg(long)]
+    pub rigid: bool,
+    /// Measure on real partial maps instead: each CARMEN log of this folder (e.g.
+    /// ../shared/data/laser) cut into 3-4 pieces, each mapped by its own SLAM run
+    /// (--different is then per log, at most 8; --per-band and --data do not apply).
+    #[arg(long)]
+    pub logs: Option<PathBuf>,
+    /// Measure on partial maps made inside the simulator instead: robots on different tours
+    /// of Stage's floorplans in this folder (cave.png, autolab.png, hospital_section.png,
+    /// willow-full.pgm, e.g. ../shared/data/maps), each mapping with its own SLAM and
+    /// odometry noise (--different is then per floorplan, at most 8).
+    #[arg(long, conflicts_with = "logs")]
+    pub floorplans: Option<PathBuf>,
+    /// With --floorplans: robots (tours, maps) per floorplan.
+    #[arg(long, default_value_t = 4)]
+    pub robots: usize,
+    /// With --logs: the odometry noise of every piece (a1,a2,a3,a4); default a quarter of
+    /// 0.05,0.01,0.05,0.01. With --floorplans: every robot's; default the simulator's
+    /// 0.02,0.005,0.02,0.005.
+    #[arg(long, value_name = "A1,A2,A3,A4")]
+    pub odom_noise: Option<String>,
+    /// With --logs or --floorplans: write every piece map and cases.json here, for another merger to be run
+    /// on the same pairs (scripts/mexplore_compare.py).
+    #[arg(long)]
+    pub save_cases: Option<PathBuf>,
+    /// Draw the outcomes per overlap band (outcomes_by_band.png, .svg) and the ten worst
+    /// cases, A, B and the merge side by side (worst_cases.png), into this folder.
+    #[arg(long)]
+    pub picture: Option<PathBuf>,
+}
+
+/// The arguments of `mrmap merge`.
+#[derive(Debug, clap::Args)]
+pub struct MergeArgs {
+    /// The maps (two or more): map_server YAML files, or BAG:TOPIC for the last
+    /// nav_msgs/OccupancyGrid on a topic of a rosbag2 bag; the first is the reference frame.
+    #[arg(required = true, num_args = 2..)]
+    pub maps: Vec<PathBuf>,
+    /// The merged map's YAML (its image is written beside it).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Write the report (transforms, pairs, hypotheses) as JSON.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Cell size of the merged map (m); default the finest input's.
+    #[arg(long)]
+    pub resolution: Option<f64>,
+    /// How overlapping cells combine.
+    #[arg(long, value_enum, default_value_t = Rule::Max)]
+    pub rule: Rule,
+    /// Refuse inputs larger than this many cells.
+    #[arg(long, default_value_t = mrmap::merge::command::DEFAULT_MAX_CELLS)]
+    pub max_cells: usize,
+    /// A guess I,J,x,y,theta: the pose of map J's frame in map I's (m, m, rad), e.g. from a
+    /// rendezvous; it seeds the search and is verified like any candidate. Repeatable.
+    #[arg(long, allow_hyphen_values = true)]
+    pub hint: Vec<String>,
+    /// A second distinct valid transform scoring at least this share of the best makes a pair
+    /// ambiguous (not merged); lower is more cautious in repetitive buildings. In (0, 1].
+    #[arg(long, default_value_t = mrmap::merge::AlignOptions::default().ambiguity_ratio)]
+    pub ambiguity_ratio: f64,
+    /// Compare the maps' walls rigidly, cell for cell, without the drift tolerance (the
+    /// engine before it, for comparison).
+    #[arg(long)]
+    pub rigid: bool,
 }

@@ -4,7 +4,7 @@
 mod cli;
 
 use clap::Parser;
-use cli::{Cli, Command};
+use cli::{Cli, Command, EvaluateMergeArgs, MergeArgs, RunArgs, ScoreArgs, SlamArgs, ViewArgs};
 use mrmap::evaluate::log_pieces::{PieceMap, RealCase};
 use mrmap::replay::{ReplayOptions, ReplayReport, replay};
 use mrmap::run::{Report, RunOptions, run};
@@ -62,44 +62,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             print_run(&run(scenario, &opts)?, &opts.out);
             Ok(ExitCode::SUCCESS)
         }
-        Some(Command::Run {
-            scenario,
-            out,
-            seed,
-            duration,
-            quiet,
-            sidecar,
-            bag,
-        }) => {
-            let scenario = resolve_telling(&scenario, sidecar.as_deref())?;
-            let opts = RunOptions {
-                out,
-                seed,
-                duration,
-                progress: !quiet,
-                bag,
-            };
-            print_run(&run(scenario, &opts)?, &opts.out);
-            Ok(ExitCode::SUCCESS)
-        }
-        Some(Command::View {
-            scenario,
-            out,
-            seed,
-            speed,
-            play,
-            screenshot,
-            at,
-            global,
-            max_cells,
-            sidecar,
-        }) => {
-            let shot = screenshot.map(|path| (path, at));
-            let scenario = resolve_telling(&scenario, sidecar.as_deref())?;
-            let global = global.map(|path| (path, max_cells));
-            view(scenario, out, seed, speed, play, shot, global)?;
-            Ok(ExitCode::SUCCESS)
-        }
+        Some(Command::Run(args)) => run_command(args),
+        Some(Command::View(args)) => view_command(args),
         Some(Command::Convert {
             world,
             out,
@@ -114,218 +78,272 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             println!("wrote {}", out.display());
             Ok(ExitCode::SUCCESS)
         }
-        Some(Command::Slam {
-            log,
-            scan,
-            odom,
-            tf,
-            out,
-            odom_noise,
-            seed,
+        Some(Command::Slam(args)) => slam_command(args),
+        Some(Command::Merge(args)) => merge_command(args),
+        Some(Command::Score(args)) => score_command(args),
+        Some(Command::EvaluateMerge(args)) => evaluate_merge_command(args),
+    }
+}
+
+fn run_command(args: RunArgs) -> anyhow::Result<ExitCode> {
+    let RunArgs {
+        scenario,
+        out,
+        seed,
+        duration,
+        quiet,
+        sidecar,
+        bag,
+    } = args;
+    let scenario = resolve_telling(&scenario, sidecar.as_deref())?;
+    let opts = RunOptions {
+        out,
+        seed,
+        duration,
+        progress: !quiet,
+        bag,
+    };
+    print_run(&run(scenario, &opts)?, &opts.out);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn view_command(args: ViewArgs) -> anyhow::Result<ExitCode> {
+    let ViewArgs {
+        scenario,
+        out,
+        seed,
+        speed,
+        play,
+        screenshot,
+        at,
+        global,
+        max_cells,
+        sidecar,
+    } = args;
+    let shot = screenshot.map(|path| (path, at));
+    let scenario = resolve_telling(&scenario, sidecar.as_deref())?;
+    let global = global.map(|path| (path, max_cells));
+    view(scenario, out, seed, speed, play, shot, global)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn slam_command(args: SlamArgs) -> anyhow::Result<ExitCode> {
+    let SlamArgs {
+        log,
+        scan,
+        odom,
+        tf,
+        out,
+        odom_noise,
+        seed,
+        resolution,
+        robot,
+        max_range,
+        no_loop_closure,
+        max_log_bytes,
+        max_line_bytes,
+    } = args;
+    if !(resolution.is_finite() && resolution >= 0.001) {
+        return Err(mrmap::Error::bad_input(
+            "--resolution",
+            format!("must be at least 0.001 m, found {resolution}"),
+        )
+        .into());
+    }
+    if let Some(r) = max_range
+        && !(r.is_finite() && r > 0.0)
+    {
+        return Err(mrmap::Error::bad_input(
+            "--max-range",
+            format!("must be a positive number of metres, found {r}"),
+        )
+        .into());
+    }
+    let opts = ReplayOptions {
+        out,
+        robot,
+        odom_noise: odom_noise.as_deref().map(parse_noise).transpose()?,
+        seed,
+        slam: SlamOptions {
             resolution,
-            robot,
-            max_range,
-            no_loop_closure,
-            max_log_bytes,
-            max_line_bytes,
-        }) => {
-            if !(resolution.is_finite() && resolution >= 0.001) {
-                return Err(mrmap::Error::bad_input(
-                    "--resolution",
-                    format!("must be at least 0.001 m, found {resolution}"),
-                )
-                .into());
-            }
-            if let Some(r) = max_range
-                && !(r.is_finite() && r > 0.0)
-            {
-                return Err(mrmap::Error::bad_input(
-                    "--max-range",
-                    format!("must be a positive number of metres, found {r}"),
-                )
-                .into());
-            }
-            let opts = ReplayOptions {
-                out,
-                robot,
-                odom_noise: odom_noise.as_deref().map(parse_noise).transpose()?,
-                seed,
-                slam: SlamOptions {
-                    resolution,
-                    loop_closure: if no_loop_closure {
-                        None
-                    } else {
-                        SlamOptions::for_logs().loop_closure
-                    },
-                    ..SlamOptions::for_logs()
-                },
-                max_range,
-                limits: mrmap::io::limits::ReadLimits {
-                    max_bytes: max_log_bytes,
-                    max_line_bytes,
-                },
-                bag: mrmap::ros2::BagTopics {
-                    scan,
-                    odometry: match (odom, tf) {
-                        (Some(topic), _) => mrmap::ros2::OdometrySource::Topic(topic),
-                        (None, true) => mrmap::ros2::OdometrySource::Tf,
-                        (None, false) => mrmap::ros2::OdometrySource::Found,
-                    },
-                    robot: None,
-                },
-            };
-            print_slam(&replay(&log, &opts)?, &opts.out);
-            Ok(ExitCode::SUCCESS)
-        }
-        Some(Command::Merge {
-            maps,
-            out,
-            json,
-            resolution,
-            rule,
-            max_cells,
-            hint,
-            ambiguity_ratio,
-            rigid,
-        }) => {
-            use mrmap::merge::FusionRule;
-            use mrmap::merge::command::{MergeOptions, merge_files};
-            let opts = MergeOptions {
-                out,
-                json,
-                resolution,
-                rule: match rule {
-                    cli::Rule::Max => FusionRule::Max,
-                    cli::Rule::Logodds => FusionRule::LogOdds,
-                },
-                max_cells,
-                align: mrmap::merge::command::align_options(ambiguity_ratio, rigid)?,
-                hints: hint
-                    .iter()
-                    .map(|h| mrmap::merge::command::parse_hint(h))
-                    .collect::<Result<_, _>>()?,
-            };
-            let report = merge_files(&maps, &opts)?;
-            print_merge(&report);
-            Ok(if report.all_merged() {
-                ExitCode::SUCCESS
+            loop_closure: if no_loop_closure {
+                None
             } else {
-                ExitCode::from(3)
-            })
-        }
-        Some(Command::Score {
-            map,
-            truth,
-            pose,
-            align,
+                SlamOptions::for_logs().loop_closure
+            },
+            ..SlamOptions::for_logs()
+        },
+        max_range,
+        limits: mrmap::io::limits::ReadLimits {
+            max_bytes: max_log_bytes,
+            max_line_bytes,
+        },
+        bag: mrmap::ros2::BagTopics {
+            scan,
+            odometry: match (odom, tf) {
+                (Some(topic), _) => mrmap::ros2::OdometrySource::Topic(topic),
+                (None, true) => mrmap::ros2::OdometrySource::Tf,
+                (None, false) => mrmap::ros2::OdometrySource::Found,
+            },
+            robot: None,
+        },
+    };
+    print_slam(&replay(&log, &opts)?, &opts.out);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn score_command(args: ScoreArgs) -> anyhow::Result<ExitCode> {
+    let ScoreArgs {
+        map,
+        truth,
+        pose,
+        align,
+        json,
+        picture,
+        max_cells,
+    } = args;
+    use mrmap::score::command::{Placement, parse_pose, score_files};
+    let placement = match (pose, align) {
+        (Some(p), false) => Placement::Pose(parse_pose(&p)?),
+        (None, true) => Placement::Align,
+        (None, false) => Placement::Pose(mrmap::pose::Pose2::identity()),
+        (Some(_), true) => unreachable!("clap rejects --pose with --align"),
+    };
+    let r = score_files(
+        &map,
+        &truth,
+        placement,
+        max_cells,
+        json.as_ref(),
+        picture.as_ref(),
+    )?;
+    print_score(&r);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn evaluate_merge_command(args: EvaluateMergeArgs) -> anyhow::Result<ExitCode> {
+    let EvaluateMergeArgs {
+        per_band,
+        different,
+        seed,
+        data,
+        json,
+        ambiguity_ratio,
+        rigid,
+        logs,
+        floorplans,
+        robots,
+        odom_noise,
+        save_cases,
+        picture,
+    } = args;
+    let options = mrmap::merge::command::align_options(ambiguity_ratio, rigid)?;
+    let real = logs.is_some() || floorplans.is_some();
+    if real && data.is_some() {
+        return Err(mrmap::Error::bad_input(
+            "--data",
+            "not with --logs or --floorplans (the shared maps are for the synthetic harness)",
+        )
+        .into());
+    }
+    if !real && (odom_noise.is_some() || save_cases.is_some()) {
+        return Err(mrmap::Error::bad_input(
+            "--odom-noise, --save-cases",
+            "only with --logs or --floorplans",
+        )
+        .into());
+    }
+    let noise = odom_noise.as_deref().map(parse_noise).transpose()?;
+    if let Some(dir) = logs {
+        let real = mrmap::evaluate::log_pieces::LogBenchmarkOptions {
+            seed,
+            odom_noise: noise.unwrap_or(mrmap::evaluate::log_pieces::DEFAULT_NOISE),
+            different_per_log: different.min(8),
+            align: options,
+        };
+        let (pieces, cases) = log_pieces_of(&dir, &real)?;
+        evaluate_pieces(
+            &pieces,
+            &cases,
+            &options,
             json,
-            picture,
-            max_cells,
-        }) => {
-            use mrmap::score::command::{Placement, parse_pose, score_files};
-            let placement = match (pose, align) {
-                (Some(p), false) => Placement::Pose(parse_pose(&p)?),
-                (None, true) => Placement::Align,
-                (None, false) => Placement::Pose(mrmap::pose::Pose2::identity()),
-                (Some(_), true) => unreachable!("clap rejects --pose with --align"),
-            };
-            let r = score_files(
-                &map,
-                &truth,
-                placement,
-                max_cells,
-                json.as_ref(),
-                picture.as_ref(),
-            )?;
-            print_score(&r);
-            Ok(ExitCode::SUCCESS)
+            save_cases,
+            picture.as_deref(),
+        )?;
+    } else if let Some(dir) = floorplans {
+        if robots < 2 {
+            return Err(mrmap::Error::bad_input(
+                "--robots",
+                format!("{robots}: at least two robots make a pair"),
+            )
+            .into());
         }
-        Some(Command::EvaluateMerge {
+        let tours = mrmap::evaluate::floorplan_tours::FloorplanBenchmarkOptions {
+            seed,
+            robots,
+            odom_noise: noise.unwrap_or_default(),
+            different_per_plan: different.min(8),
+            align: options,
+        };
+        let (pieces, cases) = floorplan_maps_of(&dir, &tours)?;
+        evaluate_pieces(
+            &pieces,
+            &cases,
+            &options,
+            json,
+            save_cases,
+            picture.as_deref(),
+        )?;
+    } else {
+        evaluate_merge(
             per_band,
             different,
             seed,
             data,
             json,
-            ambiguity_ratio,
-            logs,
-            floorplans,
-            robots,
-            odom_noise,
-            save_cases,
-            rigid,
-            picture,
-        }) => {
-            let options = mrmap::merge::command::align_options(ambiguity_ratio, rigid)?;
-            let real = logs.is_some() || floorplans.is_some();
-            if real && data.is_some() {
-                return Err(mrmap::Error::bad_input(
-                    "--data",
-                    "not with --logs or --floorplans (the shared maps are for the synthetic harness)",
-                )
-                .into());
-            }
-            if !real && (odom_noise.is_some() || save_cases.is_some()) {
-                return Err(mrmap::Error::bad_input(
-                    "--odom-noise, --save-cases",
-                    "only with --logs or --floorplans",
-                )
-                .into());
-            }
-            let noise = odom_noise.as_deref().map(parse_noise).transpose()?;
-            if let Some(dir) = logs {
-                let real = mrmap::evaluate::log_pieces::LogBenchmarkOptions {
-                    seed,
-                    odom_noise: noise.unwrap_or(mrmap::evaluate::log_pieces::DEFAULT_NOISE),
-                    different_per_log: different.min(8),
-                    align: options,
-                };
-                let (pieces, cases) = log_pieces_of(&dir, &real)?;
-                evaluate_pieces(
-                    &pieces,
-                    &cases,
-                    &options,
-                    json,
-                    save_cases,
-                    picture.as_deref(),
-                )?;
-            } else if let Some(dir) = floorplans {
-                if robots < 2 {
-                    return Err(mrmap::Error::bad_input(
-                        "--robots",
-                        format!("{robots}: at least two robots make a pair"),
-                    )
-                    .into());
-                }
-                let tours = mrmap::evaluate::floorplan_tours::FloorplanBenchmarkOptions {
-                    seed,
-                    robots,
-                    odom_noise: noise.unwrap_or_default(),
-                    different_per_plan: different.min(8),
-                    align: options,
-                };
-                let (pieces, cases) = floorplan_maps_of(&dir, &tours)?;
-                evaluate_pieces(
-                    &pieces,
-                    &cases,
-                    &options,
-                    json,
-                    save_cases,
-                    picture.as_deref(),
-                )?;
-            } else {
-                evaluate_merge(
-                    per_band,
-                    different,
-                    seed,
-                    data,
-                    json,
-                    picture.as_deref(),
-                    &options,
-                )?
-            }
-            Ok(ExitCode::SUCCESS)
-        }
+            picture.as_deref(),
+            &options,
+        )?
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn merge_command(args: MergeArgs) -> anyhow::Result<ExitCode> {
+    let MergeArgs {
+        maps,
+        out,
+        json,
+        resolution,
+        rule,
+        max_cells,
+        hint,
+        ambiguity_ratio,
+        rigid,
+    } = args;
+    use mrmap::merge::FusionRule;
+    use mrmap::merge::command::{MergeOptions, merge_files};
+    let opts = MergeOptions {
+        out,
+        json,
+        resolution,
+        rule: match rule {
+            cli::Rule::Max => FusionRule::Max,
+            cli::Rule::Logodds => FusionRule::LogOdds,
+        },
+        max_cells,
+        align: mrmap::merge::command::align_options(ambiguity_ratio, rigid)?,
+        hints: hint
+            .iter()
+            .map(|h| mrmap::merge::command::parse_hint(h))
+            .collect::<Result<_, _>>()?,
+    };
+    let report = merge_files(&maps, &opts)?;
+    print_merge(&report);
+    Ok(if report.all_merged() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(3)
+    })
 }
 
 /// The scenario named on the command line, its warnings told on stderr.

@@ -73,9 +73,64 @@ pub fn write(dir: &Path, title: &str, bands: &[BandCounts], worst: &[GalleryCase
     Ok(())
 }
 
-/// The pictures of a benchmark of SLAM-made partial maps (`--logs`, `--floorplans`): the bands
-/// of the cases whose maps hold, and the worst of those cases — wrong merges first (pairs of
-/// different places, then the farthest off), then the refusals that overlap most.
+/// A case as the gallery weighs it.
+struct Judged<'a> {
+    /// Who the maps are, and their band.
+    name: String,
+    outcome: Outcome,
+    /// The maps show one place (the case has a truth).
+    truth: Option<Pose2>,
+    /// The merge's transform, if merged.
+    found: Option<Pose2>,
+    rotation_error_deg: Option<f64>,
+    translation_error_cells: Option<f64>,
+    overlap: f64,
+    a: &'a OccupancyGrid,
+    b: &'a OccupancyGrid,
+}
+
+/// The worst `GALLERY_SIZE` of `cases`: wrong merges first (of different places, then the
+/// farthest off), then the refusals that overlap most.
+fn worst<'a>(mut cases: Vec<Judged<'a>>) -> Vec<GalleryCase<'a>> {
+    let rank = |j: &Judged| match (j.outcome, j.truth.is_some()) {
+        (Outcome::WrongMerge, false) => (0, 0.0),
+        (Outcome::WrongMerge, true) => (1, -j.translation_error_cells.unwrap_or(0.0)),
+        _ => (2, -j.overlap),
+    };
+    cases.sort_by(|x, y| {
+        let (x, y) = (rank(x), rank(y));
+        x.0.cmp(&y.0).then(x.1.total_cmp(&y.1))
+    });
+    cases
+        .into_iter()
+        .take(GALLERY_SIZE)
+        .map(|j| {
+            let how = match (j.outcome, j.rotation_error_deg, j.translation_error_cells) {
+                (Outcome::WrongMerge, Some(deg), Some(cells)) => {
+                    format!("merged wrong, {deg:.2}° and {cells:.1} cells off")
+                }
+                (Outcome::WrongMerge, _, _) => "merged two different places".to_string(),
+                _ => "refused".to_string(),
+            };
+            let found = j.found.filter(|_| j.outcome == Outcome::WrongMerge);
+            GalleryCase {
+                caption: format!("{}, overlap {:.0}%: {how}", j.name, 100.0 * j.overlap),
+                a: j.a,
+                b: j.b,
+                shown: found.or(j.truth),
+                shown_as: if found.is_some() {
+                    "merge"
+                } else {
+                    "truth (refused)"
+                }
+                .into(),
+            }
+        })
+        .collect()
+}
+
+/// The pictures of a benchmark of SLAM-made partial maps (`--logs`, `--floorplans`): the bands,
+/// and the worst of the cases whose maps hold (a refused pair of different buildings is right).
 pub fn of_pieces(
     dir: &Path,
     title: &str,
@@ -93,63 +148,31 @@ pub fn of_pieces(
             refused: s.refused,
         })
         .collect();
-    let mut ranked: Vec<(usize, (u8, f64))> = results
+    let judged = results
         .iter()
-        .enumerate()
-        .filter(|(_, r)| !r.broken && r.outcome != Outcome::Success)
-        .map(|(i, r)| {
-            let rank = match (r.outcome, r.truth.is_some()) {
-                (Outcome::WrongMerge, false) => (0, 0.0),
-                (Outcome::WrongMerge, true) => (1, -r.translation_error_cells.unwrap_or(0.0)),
-                _ => (2, -r.overlap),
-            };
-            (i, rank)
+        .zip(cases)
+        .filter(|(r, c)| {
+            !r.broken
+                && (r.outcome == Outcome::WrongMerge
+                    || (r.outcome == Outcome::Refused && c.truth.is_some()))
         })
-        .filter(|(i, _)| results[*i].truth.is_some() || results[*i].outcome == Outcome::WrongMerge)
-        .collect();
-    ranked.sort_by(|x, y| x.1.0.cmp(&y.1.0).then(x.1.1.total_cmp(&y.1.1)));
-    let worst: Vec<GalleryCase> = ranked
-        .iter()
-        .take(GALLERY_SIZE)
-        .map(|&(i, _)| {
-            let (r, c) = (&results[i], &cases[i]);
-            let found = r
-                .best
-                .filter(|_| r.outcome == Outcome::WrongMerge)
-                .map(|h| h.transform);
-            let how = match (r.outcome, r.rotation_error_deg, r.translation_error_cells) {
-                (Outcome::WrongMerge, Some(deg), Some(cells)) => {
-                    format!("merged wrong: {deg:.2}° and {cells:.1} cells off")
-                }
-                (Outcome::WrongMerge, _, _) => "merged two different places".to_string(),
-                _ => format!("refused ({:?})", r.status).to_lowercase(),
-            };
-            GalleryCase {
-                caption: format!(
-                    "{} + {} ({}, overlap {:.0}%): {how}",
-                    r.a,
-                    r.b,
-                    r.band,
-                    100.0 * r.overlap
-                ),
-                a: &pieces[c.a].map,
-                b: &pieces[c.b].map,
-                shown: found.or(c.truth),
-                shown_as: if found.is_some() {
-                    "merge"
-                } else {
-                    "truth (refused)"
-                }
-                .into(),
-            }
+        .map(|(r, c)| Judged {
+            name: format!("{} + {} ({})", r.a, r.b, r.band),
+            outcome: r.outcome,
+            truth: c.truth,
+            found: r.best.map(|h| h.transform),
+            rotation_error_deg: r.rotation_error_deg,
+            translation_error_cells: r.translation_error_cells,
+            overlap: r.overlap,
+            a: &pieces[c.a].map,
+            b: &pieces[c.b].map,
         })
         .collect();
-    write(dir, title, &bands, &worst)
+    write(dir, title, &bands, &worst(judged))
 }
 
-/// The pictures of the synthetic harness (views cut from maps): its bands, and the worst
-/// cases — wrong merges first (different places, then the farthest off), then the refusals
-/// that overlap most, leaving out the cases no map-only method can decide.
+/// The pictures of the synthetic harness (views cut from maps): its bands, and the worst cases,
+/// leaving out those no map-only method can decide.
 pub fn of_views(
     dir: &Path,
     cases: &[Case],
@@ -165,56 +188,26 @@ pub fn of_views(
             refused: s.refused,
         })
         .collect();
-    let mut ranked: Vec<(usize, (u8, f64))> = results
+    let judged = results
         .iter()
-        .enumerate()
-        .filter(|(i, r)| {
+        .zip(cases)
+        .filter(|(r, c)| {
             r.outcome == Outcome::WrongMerge
-                || (r.outcome == Outcome::Refused
-                    && cases[*i].truth.is_some()
-                    && !r.indistinguishable)
+                || (r.outcome == Outcome::Refused && c.truth.is_some() && !r.indistinguishable)
         })
-        .map(|(i, r)| {
-            let rank = match (r.outcome, cases[i].truth.is_some()) {
-                (Outcome::WrongMerge, false) => (0, 0.0),
-                (Outcome::WrongMerge, true) => (1, -r.translation_error_cells.unwrap_or(0.0)),
-                _ => (2, -cases[i].overlap),
-            };
-            (i, rank)
-        })
-        .collect();
-    ranked.sort_by(|x, y| x.1.0.cmp(&y.1.0).then(x.1.1.total_cmp(&y.1.1)));
-    let worst: Vec<GalleryCase> = ranked
-        .iter()
-        .take(GALLERY_SIZE)
-        .map(|&(i, _)| {
-            let (r, c) = (&results[i], &cases[i]);
-            let found = r
-                .best
-                .filter(|_| r.outcome == Outcome::WrongMerge)
-                .map(|h| h.transform);
-            let how = match (r.outcome, r.rotation_error_deg, r.translation_error_cells) {
-                (Outcome::WrongMerge, Some(deg), Some(cells)) => {
-                    format!("merged wrong: {deg:.2}° and {cells:.1} cells off")
-                }
-                (Outcome::WrongMerge, _, _) => "merged two different places".to_string(),
-                _ => "refused".to_string(),
-            };
-            GalleryCase {
-                caption: format!("{} ({}): {how}", r.label, r.band),
-                a: &c.a,
-                b: &c.b,
-                shown: found.or(c.truth),
-                shown_as: if found.is_some() {
-                    "merge"
-                } else {
-                    "truth (refused)"
-                }
-                .into(),
-            }
+        .map(|(r, c)| Judged {
+            name: format!("{} ({})", r.label, r.band),
+            outcome: r.outcome,
+            truth: c.truth,
+            found: r.best.map(|h| h.transform),
+            rotation_error_deg: r.rotation_error_deg,
+            translation_error_cells: r.translation_error_cells,
+            overlap: c.overlap,
+            a: &c.a,
+            b: &c.b,
         })
         .collect();
-    write(dir, "synthetic views", &bands, &worst)
+    write(dir, "synthetic views", &bands, &worst(judged))
 }
 
 /// A map drawn alone (north up), at most `PANEL_MAX_WIDTH` × `PANEL_HEIGHT`, its name above it.

@@ -48,32 +48,7 @@ pub struct RunOptions {
 
 /// Runs `scenario` to its end and writes its outputs; returns the report.
 pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
-    if let Some(seed) = opts.seed {
-        scenario.seed = seed;
-    }
-    if let Some(d) = opts.duration {
-        if !(d.is_finite() && d > 0.0) {
-            return Err(Error::bad_input(
-                "--duration",
-                format!("must be a positive number of seconds, found {d}"),
-            ));
-        }
-        scenario.duration = Some(d);
-    }
-    let (end, stop_when_scripts_end) = match scenario.duration {
-        Some(d) => (d, false),
-        None => {
-            let end = scenario.script_end();
-            if end <= 0.0 {
-                return Err(Error::bad_input(
-                    &scenario.path,
-                    "duration: no robot has a script, so the run needs a `duration` (or --duration)",
-                ));
-            }
-            (end, true)
-        }
-    };
-    let total_steps = (end / scenario.dt).round().max(1.0) as u64;
+    let (total_steps, stop_when_scripts_end) = run_length(&mut scenario, opts)?;
     let mut session = LiveSession::new(scenario)?;
     let scenario = session.scenario().clone();
 
@@ -95,21 +70,7 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
     )
     .map_err(io_err(&traj_path))?;
     let names: Vec<String> = scenario.robots.iter().map(|r| r.name.clone()).collect();
-    let lidars: Vec<LogLidar> = scenario
-        .robots
-        .iter()
-        .map(|r| {
-            let (first_bearing, increment) = r.lidar.beam_angles();
-            LogLidar {
-                robot: r.name.clone(),
-                beams: r.lidar.beams,
-                first_bearing,
-                increment,
-                max_range: r.lidar.max_range,
-                mount: r.lidar.mount,
-            }
-        })
-        .collect();
+    let lidars = log_lidars(&scenario);
     scan_log::write_header(&mut scans, &lidars).map_err(io_err(&scan_path))?;
     let pictures = staged.path("pictures")?;
     std::fs::create_dir_all(&pictures).map_err(|e| Error::output(&pictures, e))?;
@@ -126,25 +87,17 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         )?),
         None => None,
     };
-    // True and odometry poses at each scan, in the robot's map frame (its start pose).
-    let mut truth_at_scans: Vec<Vec<Pose2>> = vec![Vec::new(); names.len()];
-    let mut odometry_at_scans: Vec<Vec<Pose2>> = vec![Vec::new(); names.len()];
-    let mut true_paths: Vec<Vec<Pose2>> = vec![Vec::new(); names.len()];
-
+    let mut seen = AtScans::new(names.len());
     let bar = progress_bar(opts.progress, total_steps);
-    let mut scan_counts = vec![0u64; names.len()];
     let started = Instant::now();
     write_truth_rows(&mut traj, session.sim()).map_err(io_err(&traj_path))?;
     for step in 0..total_steps {
         let done = session.step();
         for reading in &done.readings {
-            let i = reading.robot;
-            scan_counts[i] += 1;
             scan_log::write_scan(&mut scans, &names, reading).map_err(io_err(&scan_path))?;
             // Scans are taken at the start of a step: the truth they are scored against is that.
-            truth_at_scans[i].push(starts[i].inverse() * done.truth_before[i]);
-            true_paths[i].push(done.truth_before[i]);
-            odometry_at_scans[i].push(reading.odometry);
+            let i = reading.robot;
+            seen.record(i, &starts[i], &done.truth_before[i], &reading.odometry);
         }
         write_truth_rows(&mut traj, session.sim()).map_err(io_err(&traj_path))?;
         for p in &done.published {
@@ -177,30 +130,7 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
     scans.flush().map_err(io_err(&scan_path))?;
 
     truth.save(&staged.path("truth.yaml")?, None)?;
-    let mut robot_maps = Vec::with_capacity(robots.len());
-    for (i, r) in robots.iter().enumerate() {
-        let dir = format!("robots/{}", names[i]);
-        std::fs::create_dir_all(staged.path(&dir)?)
-            .map_err(|e| Error::output(staged.path(&dir).unwrap_or_default(), e))?;
-        let map = match r.slam().map() {
-            Some(m) => m.clone(),
-            None => OccupancyGrid::new(
-                crate::grid::GridGeometry::new(
-                    r.slam().options().resolution,
-                    Pose2::identity(),
-                    1,
-                    1,
-                )
-                .expect("a positive resolution"),
-            ),
-        };
-        MapServerMap::from_occupancy(&map).save(&staged.path(format!("{dir}/map.yaml"))?, None)?;
-        trajectory_csv::write(
-            &staged.path(format!("{dir}/trajectory.csv"))?,
-            r.trajectory().iter().map(|p| (p.time, &p.pose)),
-        )?;
-        robot_maps.push(map);
-    }
+    let robot_maps = write_robot_maps(&staged, robots, &names)?;
     write_pictures(
         &staged,
         &names,
@@ -208,7 +138,7 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         &robot_maps,
         &truth_grid,
         &starts,
-        &true_paths,
+        &seen.true_paths,
     )?;
     let merged_maps = global::write_merged_maps(&staged, exchange, robots, &names)?;
     let (global, merges, global_map, global_frame) = global::write_global(
@@ -233,29 +163,13 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         &pictures,
         &names,
         robots,
-        &truth_at_scans,
+        &seen.truth,
         &events,
         &recorder.timeline,
         &recorder.merges,
         sim_seconds,
     )?;
-    let count = |f: fn(&Event) -> bool| events.iter().filter(|e| f(e)).count();
-    let exchange_report = ExchangeReport {
-        policy: exchange.policy().name().to_string(),
-        sends: count(|e| matches!(e, Event::Send { .. })),
-        receives: count(|e| matches!(e, Event::Receive { .. })),
-        failures: count(|e| matches!(e, Event::Failure { .. })),
-        bytes_sent: events
-            .iter()
-            .map(|e| match e {
-                Event::Send { bytes, .. } => *bytes,
-                _ => 0,
-            })
-            .sum(),
-        alignments: recorder.merges.len(),
-        timeline: recorder.timeline.clone(),
-        merges_over_time: recorder.merges.clone(),
-    };
+    let exchange_report = exchange_report(exchange, &events, &recorder);
     let report = Report {
         scenario: scenario.name.clone(),
         scenario_file: scenario.path.display().to_string(),
@@ -274,35 +188,7 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
             width: world.geometry().width(),
             height: world.geometry().height(),
         },
-        robots: (0..sim.robot_count())
-            .map(|i| {
-                let t = sim.truth(i);
-                RobotReport {
-                    name: t.name,
-                    start_pose_world: JsonPose::from(&starts[i]),
-                    final_pose_world: JsonPose::from(&t.pose),
-                    final_pose_odometry: JsonPose::from(&t.odometry),
-                    distance_m: t.distance,
-                    collisions: t.collisions,
-                    scans: scan_counts[i],
-                    mutual_detection: robots[i].mutual_detection(),
-                    sightings: robots[i].sightings().len(),
-                    masked_beams: robots[i].masked_beams(),
-                    map: score_map(&robot_maps[i], &starts[i], &truth_grid),
-                    merged_map: merged_maps[i]
-                        .as_ref()
-                        .map(|(owners, map)| MergedMapReport {
-                            maps: owners.iter().map(|&o| names[o].clone()).collect(),
-                            score: score_map(map, &starts[i], &truth_grid),
-                        }),
-                    slam: report::slam_report(
-                        robots[i].slam(),
-                        &truth_at_scans[i],
-                        &odometry_at_scans[i],
-                    ),
-                }
-            })
-            .collect(),
+        robots: seen.robot_reports(sim, robots, &starts, &truth_grid, &robot_maps, &merged_maps),
         global,
         merges,
         exchange: exchange_report,
@@ -315,6 +201,183 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
     }
     staged.commit()?;
     Ok(report)
+}
+
+/// What each robot's scans were taken at, for scoring its SLAM against the truth.
+struct AtScans {
+    /// True poses, in the robot's map frame (its start pose).
+    truth: Vec<Vec<Pose2>>,
+    /// Odometry poses, in the same frame.
+    odometry: Vec<Vec<Pose2>>,
+    /// True poses in the world.
+    true_paths: Vec<Vec<Pose2>>,
+}
+
+impl AtScans {
+    fn new(robots: usize) -> Self {
+        Self {
+            truth: vec![Vec::new(); robots],
+            odometry: vec![Vec::new(); robots],
+            true_paths: vec![Vec::new(); robots],
+        }
+    }
+
+    fn record(&mut self, robot: usize, start: &Pose2, truth: &Pose2, odometry: &Pose2) {
+        self.truth[robot].push(start.inverse() * truth);
+        self.odometry[robot].push(*odometry);
+        self.true_paths[robot].push(*truth);
+    }
+
+    /// Each robot's lines of the report: its run, its map's and merged map's scores, its SLAM
+    /// against the truth.
+    fn robot_reports(
+        &self,
+        sim: &Simulation,
+        robots: &[RobotAgent],
+        starts: &[Pose2],
+        truth_grid: &OccupancyGrid,
+        robot_maps: &[OccupancyGrid],
+        merged_maps: &[global::Merged],
+    ) -> Vec<RobotReport> {
+        let names: Vec<String> = (0..sim.robot_count()).map(|i| sim.truth(i).name).collect();
+        (0..sim.robot_count())
+            .map(|i| {
+                let t = sim.truth(i);
+                RobotReport {
+                    name: t.name,
+                    start_pose_world: JsonPose::from(&starts[i]),
+                    final_pose_world: JsonPose::from(&t.pose),
+                    final_pose_odometry: JsonPose::from(&t.odometry),
+                    distance_m: t.distance,
+                    collisions: t.collisions,
+                    scans: self.truth[i].len() as u64,
+                    mutual_detection: robots[i].mutual_detection(),
+                    sightings: robots[i].sightings().len(),
+                    masked_beams: robots[i].masked_beams(),
+                    map: score_map(&robot_maps[i], &starts[i], truth_grid),
+                    merged_map: merged_maps[i]
+                        .as_ref()
+                        .map(|(owners, map)| MergedMapReport {
+                            maps: owners.iter().map(|&o| names[o].clone()).collect(),
+                            score: score_map(map, &starts[i], truth_grid),
+                        }),
+                    slam: report::slam_report(robots[i].slam(), &self.truth[i], &self.odometry[i]),
+                }
+            })
+            .collect()
+    }
+}
+
+/// Applies the options' seed and duration to `scenario`; the steps to run and whether the run
+/// ends when every script has (a scenario without a duration).
+fn run_length(scenario: &mut Scenario, opts: &RunOptions) -> Result<(u64, bool)> {
+    if let Some(seed) = opts.seed {
+        scenario.seed = seed;
+    }
+    if let Some(d) = opts.duration {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(Error::bad_input(
+                "--duration",
+                format!("must be a positive number of seconds, found {d}"),
+            ));
+        }
+        scenario.duration = Some(d);
+    }
+    let (end, stop_when_scripts_end) = match scenario.duration {
+        Some(d) => (d, false),
+        None => {
+            let end = scenario.script_end();
+            if end <= 0.0 {
+                return Err(Error::bad_input(
+                    &scenario.path,
+                    "duration: no robot has a script, so the run needs a `duration` (or --duration)",
+                ));
+            }
+            (end, true)
+        }
+    };
+    Ok((
+        (end / scenario.dt).round().max(1.0) as u64,
+        stop_when_scripts_end,
+    ))
+}
+
+/// The scan log's description of each robot's lidar.
+fn log_lidars(scenario: &Scenario) -> Vec<LogLidar> {
+    scenario
+        .robots
+        .iter()
+        .map(|r| {
+            let (first_bearing, increment) = r.lidar.beam_angles();
+            LogLidar {
+                robot: r.name.clone(),
+                beams: r.lidar.beams,
+                first_bearing,
+                increment,
+                max_range: r.lidar.max_range,
+                mount: r.lidar.mount,
+            }
+        })
+        .collect()
+}
+
+/// `robots/<name>/map.yaml` and `trajectory.csv` of every robot; the maps (a robot that never
+/// mapped gets one unknown cell).
+fn write_robot_maps(
+    staged: &StagedDir,
+    robots: &[RobotAgent],
+    names: &[String],
+) -> Result<Vec<OccupancyGrid>> {
+    let mut robot_maps = Vec::with_capacity(robots.len());
+    for (i, r) in robots.iter().enumerate() {
+        let dir = format!("robots/{}", names[i]);
+        std::fs::create_dir_all(staged.path(&dir)?)
+            .map_err(|e| Error::output(staged.path(&dir).unwrap_or_default(), e))?;
+        let map = match r.slam().map() {
+            Some(m) => m.clone(),
+            None => OccupancyGrid::new(
+                crate::grid::GridGeometry::new(
+                    r.slam().options().resolution,
+                    Pose2::identity(),
+                    1,
+                    1,
+                )
+                .expect("a positive resolution"),
+            ),
+        };
+        MapServerMap::from_occupancy(&map).save(&staged.path(format!("{dir}/map.yaml"))?, None)?;
+        trajectory_csv::write(
+            &staged.path(format!("{dir}/trajectory.csv"))?,
+            r.trajectory().iter().map(|p| (p.time, &p.pose)),
+        )?;
+        robot_maps.push(map);
+    }
+    Ok(robot_maps)
+}
+
+/// What the exchange did, counted from its events and the recorder's observations.
+fn exchange_report(
+    exchange: &crate::exchange::Exchange,
+    events: &[Event],
+    recorder: &Recorder,
+) -> ExchangeReport {
+    let count = |f: fn(&Event) -> bool| events.iter().filter(|e| f(e)).count();
+    ExchangeReport {
+        policy: exchange.policy().name().to_string(),
+        sends: count(|e| matches!(e, Event::Send { .. })),
+        receives: count(|e| matches!(e, Event::Receive { .. })),
+        failures: count(|e| matches!(e, Event::Failure { .. })),
+        bytes_sent: events
+            .iter()
+            .map(|e| match e {
+                Event::Send { bytes, .. } => *bytes,
+                _ => 0,
+            })
+            .sum(),
+        alignments: recorder.merges.len(),
+        timeline: recorder.timeline.clone(),
+        merges_over_time: recorder.merges.clone(),
+    }
 }
 
 /// `pictures/`: each robot's map with its SLAM trajectory, each map over the truth, and the truth
