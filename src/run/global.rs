@@ -8,7 +8,7 @@ use crate::exchange::{Exchange, MergedView, MergerId};
 use crate::grid::{MapServerMap, OccupancyGrid};
 use crate::io::atomic::StagedDir;
 use crate::merge::FusionRule;
-use crate::pictures::{Picture, ROBOT_COLOURS, known_part, save_png};
+use crate::pictures::{Picture, ROBOT_COLOURS, known_part};
 use crate::pose::Pose2;
 use crate::robot::RobotAgent;
 use crate::scenario::ExchangePolicy;
@@ -105,11 +105,11 @@ pub(super) fn write_global(
             &names[part.owner],
         );
     }
-    save_png(
-        &p.finish(&format!(
+    p.save_with_svg(
+        &format!(
             "global map at {resolution} m by {made_by}, frame of {}",
             names[frame]
-        )),
+        ),
         &staged.path("pictures/global.png")?,
     )?;
     let g = *view.fused.geometry();
