@@ -45,7 +45,7 @@ fn harness<'a>(with_global: bool, wgpu: bool) -> Harness<'a, ViewerApp> {
         .with_size([1600.0, 1000.0])
         .with_step_dt(1.0 / 60.0);
     let builder = if wgpu { builder.wgpu() } else { builder };
-    let mut h = builder.build_ui_state(ViewerApp::frame, app);
+    let mut h = builder.build_ui_state(|ui, app: &mut ViewerApp| app.frame(ui), app);
     // Warm up: fonts, layout, the textures' first upload.
     h.run_steps(5);
     h

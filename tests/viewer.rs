@@ -28,7 +28,7 @@ fn harness<'a>(app: ViewerApp) -> Harness<'a, ViewerApp> {
     Harness::builder()
         .with_size([1400.0, 900.0])
         .with_step_dt(1.0 / 30.0)
-        .build_ui_state(ViewerApp::frame, app)
+        .build_ui_state(|ui, app: &mut ViewerApp| app.frame(ui), app)
 }
 
 fn position(h: &Harness<ViewerApp>, i: usize) -> (f64, f64) {
@@ -187,7 +187,10 @@ fn the_window_looks_as_it_did() {
         .with_size([1400.0, 900.0])
         .with_step_dt(1.0 / 30.0)
         .wgpu()
-        .build_ui_state(ViewerApp::frame, app("classroom-three", 5.0, dir.path()));
+        .build_ui_state(
+            |ui, app: &mut ViewerApp| app.frame(ui),
+            app("classroom-three", 5.0, dir.path()),
+        );
     h.get_by_label("Play").click();
     while h.state().controller().time() < 32.0 {
         h.step();
