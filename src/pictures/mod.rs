@@ -293,12 +293,7 @@ impl Picture {
         use std::fmt::Write;
         let (w, h) = (self.img.width(), self.img.height() - MARGIN_BOTTOM);
         let map = image::imageops::crop_imm(&self.img, 0, 0, w, h).to_image();
-        let mut bytes = Vec::new();
-        map.write_to(
-            &mut std::io::Cursor::new(&mut bytes),
-            image::ImageFormat::Png,
-        )
-        .map_err(|e| crate::Error::output(png, std::io::Error::other(e)))?;
+        let bytes = png_bytes(&map, png)?;
         let rgb = |c: [u8; 3]| format!("rgb({},{},{})", c[0], c[1], c[2]);
         let mut out = String::new();
         let total = self.img.height();
@@ -457,13 +452,18 @@ struct ScaleBar {
 
 /// Writes `img` as PNG to `path`, atomically.
 pub fn save_png(img: &RgbImage, path: &Path) -> Result<()> {
+    write_file_atomically(path, &png_bytes(img, path)?)
+}
+
+/// `img` encoded as PNG; `path` names it in an error.
+fn png_bytes(img: &RgbImage, path: &Path) -> Result<Vec<u8>> {
     let mut bytes = Vec::new();
     img.write_to(
         &mut std::io::Cursor::new(&mut bytes),
         image::ImageFormat::Png,
     )
     .map_err(|e| crate::Error::output(path, std::io::Error::other(e)))?;
-    write_file_atomically(path, &bytes)
+    Ok(bytes)
 }
 
 /// The part of `map`'s grid that holds known cells, with a margin of `margin` cells (the whole grid

@@ -164,23 +164,54 @@ fn register_font() {
     });
 }
 
+/// Something plotters draws: a figure over time or a bar chart.
+pub trait Chart {
+    /// What the drawing tells besides the picture (where a figure's panels lie).
+    type Frames;
+    /// Pixel size.
+    fn size(&self) -> (u32, u32);
+    /// Draws onto `root`.
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+    ) -> std::result::Result<Self::Frames, String>;
+}
+
+impl Chart for Figure {
+    type Frames = Vec<PanelFrame>;
+    fn size(&self) -> (u32, u32) {
+        Figure::size(self)
+    }
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+    ) -> std::result::Result<Vec<PanelFrame>, String> {
+        draw(root, self)
+    }
+}
+
 /// Writes `figure` as `<stem>.png` and `<stem>.svg`, each atomically.
 pub fn save_figure(figure: &Figure, stem: &Path) -> Result<()> {
+    save_chart(figure, stem)
+}
+
+/// Writes `chart` as `<stem>.png` and `<stem>.svg`, each atomically.
+fn save_chart(chart: &impl Chart, stem: &Path) -> Result<()> {
     let png = stem.with_extension("png");
-    let (img, _) = render_png(figure).map_err(|e| Error::output(&png, std::io::Error::other(e)))?;
+    let (img, _) = render_png(chart).map_err(|e| Error::output(&png, std::io::Error::other(e)))?;
     save_png(&img, &png)?;
     let svg_path = stem.with_extension("svg");
-    let svg = render_svg(figure).map_err(|e| Error::output(&svg_path, std::io::Error::other(e)))?;
+    let svg = render_svg(chart).map_err(|e| Error::output(&svg_path, std::io::Error::other(e)))?;
     write_file_atomically(&svg_path, svg.as_bytes())
 }
 
-/// The figure as an image, and where its panels lie.
-pub fn render_png(figure: &Figure) -> std::result::Result<(RgbImage, Vec<PanelFrame>), String> {
-    let (w, h) = figure.size();
+/// The chart as an image, and what its drawing told.
+pub fn render_png<C: Chart>(chart: &C) -> std::result::Result<(RgbImage, C::Frames), String> {
+    let (w, h) = chart.size();
     let mut buffer = vec![255u8; (w * h * 3) as usize];
     let frames = {
         let root = BitMapBackend::with_buffer(&mut buffer, (w, h)).into_drawing_area();
-        let frames = draw(&root, figure)?;
+        let frames = chart.draw_on(&root)?;
         root.present().map_err(|e| e.to_string())?;
         frames
     };
@@ -188,12 +219,12 @@ pub fn render_png(figure: &Figure) -> std::result::Result<(RgbImage, Vec<PanelFr
     Ok((img, frames))
 }
 
-/// The figure as SVG text: lines, markers and text as vectors.
-pub fn render_svg(figure: &Figure) -> std::result::Result<String, String> {
+/// The chart as SVG text: lines, markers, bars and text as vectors.
+pub fn render_svg(chart: &impl Chart) -> std::result::Result<String, String> {
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, figure.size()).into_drawing_area();
-        draw(&root, figure)?;
+        let root = SVGBackend::with_string(&mut svg, chart.size()).into_drawing_area();
+        chart.draw_on(&root)?;
         root.present().map_err(|e| e.to_string())?;
     }
     Ok(svg)
@@ -436,29 +467,22 @@ pub struct BarChart {
     pub groups: Vec<(String, [u8; 3], Vec<f64>)>,
 }
 
+impl Chart for BarChart {
+    type Frames = ();
+    fn size(&self) -> (u32, u32) {
+        (WIDTH, TITLE_HEIGHT + PANEL_HEIGHT + 40)
+    }
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+    ) -> std::result::Result<(), String> {
+        draw_bars(root, self)
+    }
+}
+
 /// Writes `chart` as `<stem>.png` and `<stem>.svg`, each atomically.
 pub fn save_bar_chart(chart: &BarChart, stem: &Path) -> Result<()> {
-    let size = (WIDTH, TITLE_HEIGHT + PANEL_HEIGHT + 40);
-    let png = stem.with_extension("png");
-    let mut buffer = vec![255u8; (size.0 * size.1 * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buffer, size).into_drawing_area();
-        draw_bars(&root, chart)
-            .and_then(|_| root.present().map_err(|e| e.to_string()))
-            .map_err(|e| Error::output(&png, std::io::Error::other(e)))?;
-    }
-    let img = RgbImage::from_raw(size.0, size.1, buffer)
-        .ok_or_else(|| Error::output(&png, std::io::Error::other("wrong buffer size")))?;
-    save_png(&img, &png)?;
-    let svg_path = stem.with_extension("svg");
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
-        draw_bars(&root, chart)
-            .and_then(|_| root.present().map_err(|e| e.to_string()))
-            .map_err(|e| Error::output(&svg_path, std::io::Error::other(e)))?;
-    }
-    write_file_atomically(&svg_path, svg.as_bytes())
+    save_chart(chart, stem)
 }
 
 fn draw_bars<DB: DrawingBackend>(
