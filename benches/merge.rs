@@ -1,11 +1,12 @@
 //! Map alignment speed: two robots' SLAM maps of the shipped scenarios, as `mrmap run` writes
 //! them (544 × 544 at 0.04 m from classroom-three, 1248 × 1248 at 0.02 m from arena1-two), aligned
-//! from scratch. The baseline of the group is the 544-cell pair. The `rounding` group weighs the
+//! from scratch, and the first pair again near its known transform (what the exchange runs for a
+//! pair that is valid already). The baseline of the group is the 544-cell pair. The `rounding` group weighs the
 //! hot loops' floor and round (`mrmap::numeric`) against the standard library's, its baseline.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use mrmap::grid::OccupancyGrid;
-use mrmap::merge::{AlignOptions, align};
+use mrmap::merge::{AlignOptions, align, align::align_near};
 use mrmap::numeric::{floor_i32, round_i64};
 use mrmap::run::{RunOptions, run};
 use mrmap::scenario::builtin;
@@ -41,6 +42,13 @@ fn alignment(c: &mut Criterion) {
     let (a, b) = robot_maps("classroom-three", None, (0, 2));
     group.bench_function("classroom_544cells_0.04m", |bench| {
         bench.iter(|| black_box(align(&a, &b, &AlignOptions::default(), None)))
+    });
+    // What the exchange runs for a pair that is valid already: a search near its transform.
+    let known = align(&a, &b, &AlignOptions::default(), None)
+        .transform()
+        .expect("classroom-three's robots 0 and 2 align");
+    group.bench_function("classroom_near_known_transform", |bench| {
+        bench.iter(|| black_box(align_near(&a, &b, &AlignOptions::default(), &known)))
     });
     let (a, b) = robot_maps("arena1-two", None, (0, 1));
     group.bench_function("arena1_1248cells_0.02m", |bench| {

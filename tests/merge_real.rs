@@ -169,3 +169,35 @@ fn the_real_benchmark_names_a_bad_folder_or_log_and_exits_2() {
     assert!(r.stderr.contains("only with --logs"), "{}", r.stderr);
     assert!(!env.path().join("out").exists());
 }
+
+/// fhw's pieces 0 and 3 of seed 8 overlap by more than 60 %. Two of the engine's starts refine
+/// into one basin a degree apart: one where the walls agree (157 m of net wall, 0.03° from the
+/// truth refined on the walls) and one that the finest field fits best (39 m). The second used
+/// to stand for the basin, 0.9° and 3 cells off the truth; the walls' pose must.
+#[test]
+fn a_drifted_pair_is_placed_where_its_walls_agree_not_where_the_field_fits_best() {
+    let Some(fhw) = laser("fhw") else {
+        return;
+    };
+    let options = LogBenchmarkOptions {
+        seed: 8,
+        odom_noise: DEFAULT_NOISE,
+        different_per_log: 0,
+        align: AlignOptions::default(),
+    };
+    let (pieces, cases) = build(&[fhw], &options).expect("the shared log reads");
+    let case = cases
+        .iter()
+        .find(|c| (pieces[c.a].index, pieces[c.b].index) == (0, 3))
+        .expect("pieces 0 and 3 of fhw make a case");
+    let r = run_case(case, &pieces, &options.align);
+    assert!(!r.broken && r.overlap >= 0.6, "{r:?}");
+    assert_eq!(
+        r.outcome,
+        Outcome::Success,
+        "{:.2}°, {:.1} cells: {}",
+        r.rotation_error_deg.unwrap_or(f64::NAN),
+        r.translation_error_cells.unwrap_or(f64::NAN),
+        r.reason
+    );
+}

@@ -34,9 +34,9 @@ fn fingerprint(map: &OccupancyGrid) -> u64 {
     for v in [g.resolution(), x, y, theta] {
         v.to_bits().hash(&mut h);
     }
-    for i in 0..g.len() {
-        (map.state(i) as u8).hash(&mut h);
-    }
+    // One write of all the states: a hasher call per cell cost more than the hashing.
+    let states: Vec<u8> = (0..g.len()).map(|i| map.state(i) as u8).collect();
+    h.write(&states);
     h.finish()
 }
 
@@ -98,6 +98,16 @@ pub struct AlignJob<'a> {
 }
 
 impl AlignJob<'_> {
+    /// How costly the job is likely to be, for scheduling: a re-estimation near a valid
+    /// transform (0), a search around a rendezvous hint (1), a global search (2).
+    pub fn cost_class(&self) -> u8 {
+        match (self.near.is_some(), self.hint.is_some()) {
+            (true, _) => 0,
+            (false, true) => 1,
+            (false, false) => 2,
+        }
+    }
+
     /// The alignment and its time (ms).
     pub fn run(&self) -> (Alignment, f64) {
         let started = Instant::now();
@@ -159,7 +169,8 @@ impl MapMerger {
         hint: &dyn Fn(usize, usize) -> Option<Pose2>,
     ) -> MergeRound {
         let plan = self.plan(sources, hint);
-        let done = crate::parallel::map(&plan.jobs, AlignJob::run);
+        let done =
+            crate::parallel::map_costliest_first(&plan.jobs, AlignJob::cost_class, AlignJob::run);
         self.apply(sources, plan, done)
     }
 

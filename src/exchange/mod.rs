@@ -506,28 +506,41 @@ impl Exchange {
                 .enumerate()
                 .flat_map(|(k, (_, _, _, plan))| (0..plan.jobs.len()).map(move |j| (k, j)))
                 .collect();
-            let done = crate::parallel::map(&jobs, |&(k, j)| ready[k].3.jobs[j].run());
+            let done = crate::parallel::map_costliest_first(
+                &jobs,
+                |&(k, j)| ready[k].3.jobs[j].cost_class(),
+                |&(k, j)| ready[k].3.jobs[j].run(),
+            );
             let mut done = done.into_iter();
-            let mut merged = Vec::with_capacity(ready.len());
+            let mut applied = Vec::with_capacity(ready.len());
             for (m, sources, received, plan) in ready {
                 let mine: Vec<_> = done.by_ref().take(plan.jobs.len()).collect();
                 // A copy learns while the sources borrow the inbox; it replaces the original below.
                 let mut merger = self.merger(m).clone();
                 let round = merger.apply(&sources, plan, mine);
-                let resolution = self.resolutions[sources[0].owner];
-                let view = compose(
-                    m,
-                    robots,
-                    &sources,
-                    &received,
-                    round.poses.clone(),
-                    resolution,
-                    self.spec.fusion,
-                );
-                let copies: Vec<OccupancyGrid> = sources.iter().map(|s| s.map.clone()).collect();
-                merged.push((m, round, view, copies, merger));
+                applied.push((m, sources, received, round, merger));
             }
-            merged
+            // The mergers' fusions are independent too.
+            let views = crate::parallel::map(&applied, |(m, sources, received, round, _)| {
+                compose(
+                    *m,
+                    robots,
+                    sources,
+                    received,
+                    round.poses.clone(),
+                    self.resolutions[sources[0].owner],
+                    self.spec.fusion,
+                )
+            });
+            applied
+                .into_iter()
+                .zip(views)
+                .map(|((m, sources, _, round, merger), view)| {
+                    let copies: Vec<OccupancyGrid> =
+                        sources.iter().map(|s| s.map.clone()).collect();
+                    (m, round, view, copies, merger)
+                })
+                .collect::<Vec<_>>()
         };
         let mut published = Vec::new();
         for (m, round, view, copies, merger) in merged {

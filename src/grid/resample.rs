@@ -75,7 +75,12 @@ impl<'a> PlacedGrid<'a> {
     pub fn states_on(&self, target: &GridGeometry) -> Vec<CellState> {
         let source = self.grid.states();
         let mut out = vec![CellState::Unknown; target.len()];
-        self.for_each_cell(target, |cell, looks| {
+        let lattice = Lattice::new(self, target);
+        if lattice.is_separable() {
+            self.separable_states(target, &lattice, &source, &mut out);
+            return out;
+        }
+        self.for_each_look(target, &lattice, |cell, looks| {
             let mut state = CellState::Unknown;
             for &i in looks {
                 state = max_rule(state, source[i]);
@@ -88,6 +93,67 @@ impl<'a> PlacedGrid<'a> {
         out
     }
 
+    /// [`Self::states_on`] when the looks' source columns depend on the target column alone and
+    /// their rows on the target row alone (source, target and placement all unrotated): each
+    /// source row is reduced over each target column's looks once, and each target cell takes the
+    /// strongest of its rows' reductions. The looks are those of the general rule, computed with
+    /// the same arithmetic, so the states are the same bit for bit.
+    fn separable_states(
+        &self,
+        target: &GridGeometry,
+        lattice: &Lattice,
+        source: &[CellState],
+        out: &mut [CellState],
+    ) {
+        let g = self.grid.geometry();
+        let (cols, rows) = self.footprint(target);
+        let k = lattice.k;
+        let inside = |at: f64, n: usize| (at >= 0.0 && at < n as f64).then_some(at as usize);
+        // Source columns looked at by each target column of the footprint, k per column (those
+        // outside the source left out), and the source rows of each target row likewise.
+        let col_looks: Vec<Vec<usize>> = cols
+            .clone()
+            .map(|col| {
+                let x = lattice.origin.0 + col as f64 * lattice.du.0;
+                (0..k)
+                    .filter_map(|sx| inside(x + lattice.offsets[sx].0, g.width()))
+                    .collect()
+            })
+            .collect();
+        let mut reduced: Vec<Option<Vec<CellState>>> = vec![None; g.height()];
+        for row in rows {
+            let y = lattice.origin.1 + row as f64 * lattice.dv.1;
+            let source_rows: Vec<usize> = (0..k)
+                .filter_map(|sy| inside(y + lattice.offsets[sy * k].1, g.height()))
+                .collect();
+            if source_rows.is_empty() {
+                continue;
+            }
+            for &sr in &source_rows {
+                reduced[sr].get_or_insert_with(|| {
+                    let line = &source[sr * g.width()..(sr + 1) * g.width()];
+                    col_looks
+                        .iter()
+                        .map(|looks| {
+                            looks
+                                .iter()
+                                .fold(CellState::Unknown, |s, &c| max_rule(s, line[c]))
+                        })
+                        .collect()
+                });
+            }
+            let line = &mut out[row * target.width()..(row + 1) * target.width()];
+            for (i, col) in cols.clone().enumerate() {
+                if col_looks[i].is_empty() {
+                    continue;
+                }
+                line[col] = source_rows.iter().fold(CellState::Unknown, |s, &sr| {
+                    max_rule(s, reduced[sr].as_ref().expect("reduced above")[i])
+                });
+            }
+        }
+    }
+
     /// Calls `f(target cell index, source indices of its looks)` for every cell of `target` that
     /// has at least one look inside the source (the looks of [`Self::look_up`]), in row-major
     /// order.
@@ -96,30 +162,21 @@ impl<'a> PlacedGrid<'a> {
     /// evaluated once and then stepped, and only the rows and columns that the source's footprint
     /// covers are visited: no per-look pose algebra (scoring a 3329 × 2177 global map looks up 29
     /// million points; a robot's map fills a fraction of the global one).
-    pub fn for_each_cell(&self, target: &GridGeometry, mut f: impl FnMut(usize, &[usize])) {
-        let k = self.looks_per_axis(target);
+    pub fn for_each_cell(&self, target: &GridGeometry, f: impl FnMut(usize, &[usize])) {
+        self.for_each_look(target, &Lattice::new(self, target), f);
+    }
+
+    fn for_each_look(
+        &self,
+        target: &GridGeometry,
+        lattice: &Lattice,
+        mut f: impl FnMut(usize, &[usize]),
+    ) {
         let g = self.grid.geometry();
-        let to_source = self.pose.inverse();
-        let at = |u: f64, v: f64| -> (f64, f64) {
-            g.to_cell_coords(&(to_source * target.from_cell_coords(u, v)))
-        };
-        let origin = at(0.0, 0.0);
-        let (du, dv) = {
-            let a = at(1.0, 0.0);
-            let b = at(0.0, 1.0);
-            (
-                (a.0 - origin.0, a.1 - origin.1),
-                (b.0 - origin.0, b.1 - origin.1),
-            )
-        };
+        let Lattice {
+            origin, du, dv, k, ..
+        } = *lattice;
         let (w, h) = (g.width() as f64, g.height() as f64);
-        let offsets: Vec<(f64, f64)> = (0..k * k)
-            .map(|i| {
-                let (sx, sy) = ((i % k) as f64 + 0.5, (i / k) as f64 + 0.5);
-                let (u, v) = (sx / k as f64, sy / k as f64);
-                (u * du.0 + v * dv.0, u * du.1 + v * dv.1)
-            })
-            .collect();
         let (cols, rows) = self.footprint(target);
         let mut looks = Vec::with_capacity(k * k);
         for row in rows {
@@ -129,7 +186,7 @@ impl<'a> PlacedGrid<'a> {
                 let c = col as f64;
                 let (x, y) = (rx + c * du.0, ry + c * du.1);
                 looks.clear();
-                for &(ox, oy) in &offsets {
+                for &(ox, oy) in &lattice.offsets {
                     let (sx, sy) = (x + ox, y + oy);
                     if sx < 0.0 || sy < 0.0 || sx >= w || sy >= h {
                         continue;
@@ -170,25 +227,78 @@ impl<'a> PlacedGrid<'a> {
     }
 }
 
+/// The affine map from target cell coordinates to source cell coordinates, evaluated once: where
+/// target cell (0, 0) lands, the steps of one target column and one target row, and the offsets
+/// of a cell's k × k looks.
+struct Lattice {
+    origin: (f64, f64),
+    du: (f64, f64),
+    dv: (f64, f64),
+    k: usize,
+    /// Row-major over the looks: look (sx, sy) is `offsets[sy * k + sx]`.
+    offsets: Vec<(f64, f64)>,
+}
+
+impl Lattice {
+    fn new(placed: &PlacedGrid, target: &GridGeometry) -> Self {
+        let k = placed.looks_per_axis(target);
+        let g = placed.grid.geometry();
+        let to_source = placed.pose.inverse();
+        let at = |u: f64, v: f64| -> (f64, f64) {
+            g.to_cell_coords(&(to_source * target.from_cell_coords(u, v)))
+        };
+        let origin = at(0.0, 0.0);
+        let (a, b) = (at(1.0, 0.0), at(0.0, 1.0));
+        let du = (a.0 - origin.0, a.1 - origin.1);
+        let dv = (b.0 - origin.0, b.1 - origin.1);
+        let offsets = (0..k * k)
+            .map(|i| {
+                let (sx, sy) = ((i % k) as f64 + 0.5, (i / k) as f64 + 0.5);
+                let (u, v) = (sx / k as f64, sy / k as f64);
+                (u * du.0 + v * dv.0, u * du.1 + v * dv.1)
+            })
+            .collect();
+        Self {
+            origin,
+            du,
+            dv,
+            k,
+            offsets,
+        }
+    }
+
+    /// Whether a target column moves the looks along source columns only and a target row along
+    /// source rows only, exactly (no rotation anywhere): then a look's source column depends on
+    /// its target column alone, and its row on its target row alone.
+    fn is_separable(&self) -> bool {
+        self.du.1 == 0.0 && self.dv.0 == 0.0
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::pose::pose;
     use rand::{RngExt, SeedableRng};
 
+    /// A grid of `g` whose cells are unknown, free or occupied at random.
+    fn random_grid(rng: &mut rand_chacha::ChaCha8Rng, g: GridGeometry) -> OccupancyGrid {
+        let states: Vec<CellState> = (0..g.len())
+            .map(|_| match rng.random_range(0..3) {
+                0 => CellState::Unknown,
+                1 => CellState::Free,
+                _ => CellState::Occupied,
+            })
+            .collect();
+        OccupancyGrid::from_states(g, &states)
+    }
+
     #[test]
     fn stepped_states_equal_the_looks_one_by_one() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         for case in 0..20 {
             let g = GridGeometry::new(0.05, pose(-1.0, 0.5, 0.3), 37, 23).unwrap();
-            let states: Vec<CellState> = (0..g.len())
-                .map(|_| match rng.random_range(0..3) {
-                    0 => CellState::Unknown,
-                    1 => CellState::Free,
-                    _ => CellState::Occupied,
-                })
-                .collect();
-            let grid = OccupancyGrid::from_states(g, &states);
+            let grid = random_grid(&mut rng, g);
             let placed = PlacedGrid {
                 grid: &grid,
                 pose: pose(
@@ -221,6 +331,54 @@ mod tests {
                 "case {case}: {differ} of {}",
                 target.len()
             );
+        }
+    }
+
+    #[test]
+    fn unrotated_states_equal_the_general_rule_exactly() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for case in 0..24 {
+            let res = [0.02, 0.04, 0.05][case % 3];
+            let g = GridGeometry::new(
+                res,
+                pose(
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                    0.0,
+                ),
+                rng.random_range(20..60),
+                rng.random_range(20..60),
+            )
+            .unwrap();
+            let grid = random_grid(&mut rng, g);
+            let placed = PlacedGrid {
+                grid: &grid,
+                pose: pose(
+                    rng.random_range(-0.5..0.5),
+                    rng.random_range(-0.5..0.5),
+                    0.0,
+                ),
+            };
+            let target_res = [0.01, 0.05, 0.1, 0.125, 0.25][case % 5];
+            let target = GridGeometry::new(
+                target_res,
+                pose(
+                    rng.random_range(-2.0..0.0),
+                    rng.random_range(-2.0..0.0),
+                    0.0,
+                ),
+                (3.5 / target_res) as usize,
+                (3.0 / target_res) as usize,
+            )
+            .unwrap();
+            let mut general = vec![CellState::Unknown; target.len()];
+            placed.for_each_cell(&target, |cell, looks| {
+                general[cell] = looks
+                    .iter()
+                    .fold(CellState::Unknown, |s, &i| max_rule(s, grid.state(i)));
+            });
+            assert!(Lattice::new(&placed, &target).is_separable());
+            assert_eq!(placed.states_on(&target), general, "case {case}");
         }
     }
 }

@@ -136,6 +136,23 @@ pub struct Hypothesis {
 }
 
 impl Hypothesis {
+    /// Whether this refinement of a basin should stand for it instead of `other` (two starts
+    /// refined into one basin, or a polish of `other`). Within a basin the verification figures
+    /// cannot tell a degree apart and the fit on the finest field can, so the fit decides, unless
+    /// the verification scores differ by [`SCORE_DOMINANCE`] or more: a drifted real map can
+    /// hold its best fit a degree off the pose where its walls agree (fhw, pieces 0 and 3 of the
+    /// real-map benchmark's seed 8: fit 0.321 and 39 m of net wall against fit 0.233 and 157 m,
+    /// the second within 0.03° of the truth refined on the walls).
+    pub fn supersedes(&self, other: &Hypothesis) -> bool {
+        if self.valid && self.score >= SCORE_DOMINANCE * other.score && self.score > other.score {
+            return true;
+        }
+        if other.valid && other.score >= SCORE_DOMINANCE * self.score && other.score > self.score {
+            return false;
+        }
+        self.fit > other.fit
+    }
+
     /// Whether it passes, and its score, as a verdict reads them: rigidly, or with the drift
     /// tolerance (see [`Alignment::rigid`]).
     pub fn judged(&self, rigid: bool) -> (bool, f64) {
@@ -212,6 +229,9 @@ pub fn axis_aligned(grid: &OccupancyGrid, resolution: f64) -> OccupancyGrid {
 fn block_max(grid: &OccupancyGrid, k: usize, target: &GridGeometry) -> Vec<CellState> {
     let g = grid.geometry();
     let source = grid.states();
+    if k == 1 && target.width() == g.width() && target.height() == g.height() {
+        return source;
+    }
     let mut out = vec![CellState::Unknown; target.len()];
     for row in 0..g.height() {
         let to = (row / k) * target.width();
@@ -226,25 +246,41 @@ fn block_max(grid: &OccupancyGrid, k: usize, target: &GridGeometry) -> Vec<CellS
     out
 }
 
-/// Centres of the `resolution` cells holding at least one occupied cell of `grid` (its frame).
+/// Centres of the `resolution` cells holding at least one occupied cell of `grid` (its frame), in
+/// the order the grid's cells first reach them.
 pub fn wall_points(grid: &OccupancyGrid, resolution: f64) -> Vec<Point2<f64>> {
     let g = grid.geometry();
-    let mut seen = std::collections::HashSet::new();
-    let mut out = Vec::new();
-    for i in 0..g.len() {
-        if grid.state(i) != CellState::Occupied {
-            continue;
-        }
+    let key_of = |i: usize| {
         let (c, r) = g.col_row(i);
         let p = g.cell_center(c, r);
-        let key = (
+        (
             (p.x / resolution).floor() as i64,
             (p.y / resolution).floor() as i64,
-        );
-        if seen.insert(key) {
+        )
+    };
+    let occupied: Vec<usize> = (0..g.len())
+        .filter(|&i| grid.state(i) == CellState::Occupied)
+        .collect();
+    let keys: Vec<(i64, i64)> = occupied.iter().map(|&i| key_of(i)).collect();
+    if keys.is_empty() {
+        return Vec::new();
+    }
+    // Which keys are taken, on a bitmap over the keys' bounding box (a hash set per map was a
+    // tenth of a re-estimation's time).
+    let (lo, hi) = keys.iter().fold(
+        ((i64::MAX, i64::MAX), (i64::MIN, i64::MIN)),
+        |(lo, hi), &(x, y)| ((lo.0.min(x), lo.1.min(y)), (hi.0.max(x), hi.1.max(y))),
+    );
+    let span = (hi.0 - lo.0 + 1).max(0) as usize;
+    let mut seen = vec![false; span * (hi.1 - lo.1 + 1).max(0) as usize];
+    let mut out = Vec::new();
+    for (x, y) in keys {
+        let slot = &mut seen[(y - lo.1) as usize * span + (x - lo.0) as usize];
+        if !*slot {
+            *slot = true;
             out.push(Point2::new(
-                (key.0 as f64 + 0.5) * resolution,
-                (key.1 as f64 + 0.5) * resolution,
+                (x as f64 + 0.5) * resolution,
+                (y as f64 + 0.5) * resolution,
             ));
         }
     }
@@ -267,6 +303,9 @@ fn bounding_box(points: &[Point2<f64>]) -> (Point2<f64>, Point2<f64>) {
     (lo, hi)
 }
 
+/// How many times another refinement's verification score must be for it to win within a
+/// basin whatever the fits say (see [`Hypothesis::supersedes`]).
+const SCORE_DOMINANCE: f64 = 2.0;
 const SPECTRUM_BINS: usize = 180;
 /// One spectrum bin (rad).
 const BIN: f64 = std::f64::consts::PI / SPECTRUM_BINS as f64;
@@ -411,15 +450,13 @@ fn align_searching(
             search_fit,
             ..pair.refine(&start)
         };
-        // Two refinements of one basin: the verification figures cannot tell a degree apart, the
-        // fit on the finest field can.
         let duplicate = hypotheses.iter_mut().find(|o| {
             (o.transform.translation.vector - h.transform.translation.vector).norm()
                 < 2.0 * pair.grids.coarse
                 && angle_distance(o.theta, h.theta) < 2f64.to_radians()
         });
         match duplicate {
-            Some(o) if o.fit >= h.fit => {}
+            Some(o) if !h.supersedes(o) => {}
             Some(o) => *o = h,
             None => hypotheses.push(h),
         }
@@ -428,7 +465,7 @@ fn align_searching(
     if alignment.status == AlignStatus::Aligned {
         let best = &mut alignment.hypotheses[0];
         let polished = pair.polish(best);
-        if polished.judged(alignment.rigid).0 && polished.fit > best.fit {
+        if polished.judged(alignment.rigid).0 && polished.supersedes(best) {
             *best = Hypothesis {
                 search_fit: best.search_fit,
                 ..polished
@@ -578,7 +615,10 @@ impl<'a> Pair<'a> {
         let mut field_coarse = LikelihoodField::of_map(&grids.a_coarse, 1.0, depth.min(MAX_DEPTH));
         field_coarse.penalise_free(&grids.a_coarse, FREE_PENALTY, FREE_BEYOND);
         field_coarse.freeze();
-        let field_fine = LikelihoodField::of_map(&grids.a_fine, 1.5, 3);
+        // Frozen: the narrow searches on the fine field then bound each block with one look-up
+        // instead of four, and tighter (the native field's search is too small to pay for it).
+        let mut field_fine = LikelihoodField::of_map(&grids.a_fine, 1.5, 3);
+        field_fine.freeze();
         // The last refinement runs on the finer input's cells (the same kernel width in metres),
         // with B's wall cells at its own size: the coarser map's cells quantise, their mean does
         // not.
@@ -643,6 +683,7 @@ impl<'a> Pair<'a> {
                 max_shift: coarse,
                 iterations: 30,
                 tolerance: 1e-6,
+                stop_when_cost_rises: true,
             }),
         })
     }
@@ -926,5 +967,81 @@ mod tests {
                 assert_eq!(fast.states(), general, "case {case}, {k}× the cells");
             }
         }
+    }
+
+    #[test]
+    fn wall_points_are_each_coarse_cell_with_a_wall_once_in_the_order_first_reached() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for case in 0..12 {
+            let yaw = [0.0, 0.4, -2.0][case % 3];
+            let g = GridGeometry::new(0.05, pose(-3.1, 1.7, yaw), 61, 47).unwrap();
+            let states: Vec<CellState> = (0..g.len())
+                .map(|_| {
+                    if rng.random_range(0..10) == 0 {
+                        CellState::Occupied
+                    } else {
+                        CellState::Free
+                    }
+                })
+                .collect();
+            let grid = OccupancyGrid::from_states(g, &states);
+            let resolution = [0.05, 0.125, 0.3, 0.1][case % 4];
+            let mut seen = std::collections::HashSet::new();
+            let mut want = Vec::new();
+            for (i, s) in states.iter().enumerate() {
+                if *s != CellState::Occupied {
+                    continue;
+                }
+                let (c, r) = g.col_row(i);
+                let p = g.cell_center(c, r);
+                let key = (
+                    (p.x / resolution).floor() as i64,
+                    (p.y / resolution).floor() as i64,
+                );
+                if seen.insert(key) {
+                    want.push(Point2::new(
+                        (key.0 as f64 + 0.5) * resolution,
+                        (key.1 as f64 + 0.5) * resolution,
+                    ));
+                }
+            }
+            assert!(!want.is_empty());
+            assert_eq!(wall_points(&grid, resolution), want, "case {case}");
+        }
+    }
+
+    #[test]
+    fn within_a_basin_the_fit_decides_unless_the_walls_agree_far_better_elsewhere() {
+        let at = |score: f64, fit: f64, valid: bool| Hypothesis {
+            transform: Pose2::identity(),
+            x: 0.0,
+            y: 0.0,
+            theta: 0.0,
+            acceptance: 0.97,
+            overlap_cells: 1000,
+            overlap_m2: 10.0,
+            wall_match: 0.95,
+            matched_wall_m: score,
+            contradicting_wall_m: 0.0,
+            constraint_m: 5.0,
+            score,
+            valid,
+            rigid_score: 0.0,
+            rigid_valid: false,
+            disputed_share: 0.0,
+            regional: false,
+            fit,
+            search_fit: 0.0,
+        };
+        // Scores alike: the better fit stands, either way round.
+        assert!(at(30.0, 0.30, true).supersedes(&at(40.0, 0.25, true)));
+        assert!(!at(40.0, 0.25, true).supersedes(&at(30.0, 0.30, true)));
+        // Four times the net wall: the walls' pose stands whatever the fits.
+        assert!(at(157.0, 0.23, true).supersedes(&at(39.0, 0.32, true)));
+        assert!(!at(39.0, 0.32, true).supersedes(&at(157.0, 0.23, true)));
+        // A refused pose wins nothing by its score; two without walls compare by fit.
+        assert!(!at(157.0, 0.23, false).supersedes(&at(39.0, 0.32, true)));
+        assert!(at(0.0, 0.2, false).supersedes(&at(0.0, 0.1, false)));
     }
 }

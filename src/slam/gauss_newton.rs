@@ -17,6 +17,11 @@ pub struct GaussNewtonOptions {
     /// The refined pose may move at most this far from the start (m); farther means the local
     /// minimum is not the one the search found, and the start is kept. Default 0.1 m.
     pub max_shift: f64,
+    /// End at the iterate before a step that does not lower the cost. On a bilinear field a full
+    /// step can overshoot the optimum, and the iterates then circle it without converging: every
+    /// map-alignment refinement ran to its 30 iterations. (SLAM keeps its full iterations: on
+    /// classroom-three stopping early cost robot_2 0.014 m of ATE.) Default false.
+    pub stop_when_cost_rises: bool,
 }
 
 impl Default for GaussNewtonOptions {
@@ -25,6 +30,7 @@ impl Default for GaussNewtonOptions {
             iterations: 10,
             tolerance: 1e-4,
             max_shift: 0.1,
+            stop_when_cost_rises: false,
         }
     }
 }
@@ -61,10 +67,13 @@ impl GaussNewtonRefiner {
         let (x0, y0, th0) = xy_theta(start);
         let mut state = Vector3::new(x0, y0, th0);
         let start_score = Self::score(field, points, start);
+        let mut last_cost = f64::INFINITY;
+        let mut previous = state;
         for _ in 0..self.options.iterations {
             let (s, c) = state.z.sin_cos();
             let mut h = Matrix3::zeros();
             let mut g = Vector3::zeros();
+            let mut cost = 0.0;
             for p in points {
                 let w = Point2::new(state.x + c * p.x - s * p.y, state.y + s * p.x + c * p.y);
                 let (u, v) = geo.to_cell_coords(&w);
@@ -76,7 +85,13 @@ impl GaussNewtonRefiner {
                 let residual = 1.0 - value;
                 h += jac * jac.transpose();
                 g += jac * residual;
+                cost += residual * residual;
             }
+            if self.options.stop_when_cost_rises && cost >= last_cost {
+                state = previous;
+                break;
+            }
+            (last_cost, previous) = (cost, state);
             // A little damping keeps flat directions (a corridor) where they are.
             let damping = 1e-6 * h.trace().max(1e-9);
             let Some(step) = (h + Matrix3::identity() * damping)
@@ -156,7 +171,12 @@ mod tests {
                 truth.inverse_transform_point(&geo.cell_center(c, r))
             })
             .collect();
-        let refiner = GaussNewtonRefiner::new(GaussNewtonOptions::default());
+        let refiners = [false, true].map(|stop_when_cost_rises| {
+            GaussNewtonRefiner::new(GaussNewtonOptions {
+                stop_when_cost_rises,
+                ..GaussNewtonOptions::default()
+            })
+        });
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
         for _ in 0..20 {
             let start = pose(
@@ -164,10 +184,12 @@ mod tests {
                 2.8 + rng.random_range(-0.04..0.04),
                 0.3 + rng.random_range(-0.01..0.01),
             );
-            let r = refiner.refine(&field, &points, &start);
-            let (x, y, th) = xy_theta(&r);
-            assert!((x - 3.0).hypot(y - 2.8) < 0.005, "{r:?}");
-            assert!(angle_distance(th, 0.3) < 0.002);
+            for refiner in &refiners {
+                let r = refiner.refine(&field, &points, &start);
+                let (x, y, th) = xy_theta(&r);
+                assert!((x - 3.0).hypot(y - 2.8) < 0.005, "{r:?}");
+                assert!(angle_distance(th, 0.3) < 0.002);
+            }
         }
     }
 }
