@@ -6,8 +6,9 @@
 mod testenv;
 
 use mrmap::grid::{MapServerMap, OccupancyGrid};
+use mrmap::merge::align::{PreparedMaps, align_near_prepared, align_prepared, cell_sizes};
 use mrmap::merge::evaluation::{cut_view, map_from_image, visible_walls};
-use mrmap::merge::{AlignOptions, AlignStatus, align};
+use mrmap::merge::{AlignOptions, AlignStatus, align, align::align_near};
 use mrmap::pose::{Pose2, angle_distance, pose, xy_theta};
 use rand::SeedableRng;
 use std::path::Path;
@@ -852,4 +853,60 @@ fn contradictions_confined_to_one_region_do_not_veto_a_right_transform() {
         s.disputed_share,
         c.disputed_share
     );
+}
+
+/// Four views of the classroom, each prepared once and aligned with every other (and each pair
+/// again near its answer, as the exchange re-estimates a valid pair), in both orders of the
+/// pairs: the same verdicts and transforms, bit for bit, as each pair prepared on its own.
+#[test]
+fn maps_prepared_once_for_every_pair_align_as_maps_prepared_per_pair() {
+    let room = classroom();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+    // 8 × 6 m views 2–3 m apart, turned as in the test of known transforms.
+    let views: Vec<OccupancyGrid> = [
+        pose(1.0, 0.8, 0.0),
+        pose(4.3, 1.5, 90f64.to_radians()) * pose(-4.0, -3.0, 0.0),
+        pose(4.6, 1.5, 180f64.to_radians()) * pose(-4.0, -3.0, 0.0),
+        pose(3.9, 1.7, -137f64.to_radians()) * pose(-4.0, -3.0, 0.0),
+    ]
+    .iter()
+    .map(|f| cut_view(&room, f, (8.0, 6.0), 0.04, &mut rng))
+    .collect();
+    let options = AlignOptions::default();
+    let pairs: Vec<(usize, usize)> = (0..4)
+        .flat_map(|a| (a + 1..4).map(move |b| (a, b)))
+        .collect();
+    let fresh: Vec<_> = pairs
+        .iter()
+        .map(|&(a, b)| {
+            let al = align(&views[a], &views[b], &options, None);
+            let near = al
+                .transform()
+                .map(|t| align_near(&views[a], &views[b], &options, &t));
+            (al, near)
+        })
+        .collect();
+    assert!(
+        fresh
+            .iter()
+            .filter(|(al, _)| al.transform().is_some())
+            .count()
+            >= 3
+    );
+    for order in [pairs.clone(), pairs.iter().rev().copied().collect()] {
+        let prepared = PreparedMaps::default();
+        for (a, b) in order {
+            let sizes = cell_sizes(&views[a], &views[b], &options);
+            let (pa, pb) = (
+                prepared.get(&views[a], a as u64, sizes),
+                prepared.get(&views[b], b as u64, sizes),
+            );
+            let al = align_prepared(&pa, &pb, &options, None);
+            let near = al
+                .transform()
+                .map(|t| align_near_prepared(&pa, &pb, &options, &t));
+            let k = pairs.iter().position(|&p| p == (a, b)).unwrap();
+            assert_eq!((&al, &near), (&fresh[k].0, &fresh[k].1), "pair {a}+{b}");
+        }
+    }
 }

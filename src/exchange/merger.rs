@@ -7,9 +7,10 @@
 //! transform.
 
 use crate::grid::OccupancyGrid;
+use crate::merge::align::{PreparedMaps, align_near_prepared, align_prepared, cell_sizes};
 use crate::merge::multi::{PairEdge, join};
 use crate::merge::temporal::{PairState, PairValidator, TemporalOptions};
-use crate::merge::{AlignOptions, Alignment, align, align::align_near};
+use crate::merge::{AlignOptions, Alignment};
 use crate::pose::Pose2;
 use crate::pose::xy_theta;
 use std::collections::BTreeMap;
@@ -90,6 +91,8 @@ pub struct PairStatus<'a> {
 pub struct AlignJob<'a> {
     a: &'a OccupancyGrid,
     b: &'a OccupancyGrid,
+    /// The maps' fingerprints: what their preparations are shared by (see [`PreparedMaps`]).
+    versions: (u64, u64),
     options: AlignOptions,
     /// The pair's valid transform: only its neighbourhood is searched.
     near: Option<Pose2>,
@@ -108,12 +111,18 @@ impl AlignJob<'_> {
         }
     }
 
-    /// The alignment and its time (ms).
-    pub fn run(&self) -> (Alignment, f64) {
+    /// The alignment and its time (ms), the maps' preparations taken from (or left in)
+    /// `prepared`.
+    pub fn run(&self, prepared: &PreparedMaps) -> (Alignment, f64) {
         let started = Instant::now();
+        let sizes = cell_sizes(self.a, self.b, &self.options);
+        let (a, b) = (
+            prepared.get(self.a, self.versions.0, sizes),
+            prepared.get(self.b, self.versions.1, sizes),
+        );
         let alignment = match &self.near {
-            Some(t) => align_near(self.a, self.b, &self.options, t),
-            None => align(self.a, self.b, &self.options, self.hint),
+            Some(t) => align_near_prepared(&a, &b, &self.options, t),
+            None => align_prepared(&a, &b, &self.options, self.hint),
         };
         (alignment, started.elapsed().as_secs_f64() * 1e3)
     }
@@ -169,8 +178,10 @@ impl MapMerger {
         hint: &dyn Fn(usize, usize) -> Option<Pose2>,
     ) -> MergeRound {
         let plan = self.plan(sources, hint);
-        let done =
-            crate::parallel::map_costliest_first(&plan.jobs, AlignJob::cost_class, AlignJob::run);
+        let prepared = PreparedMaps::default();
+        let done = crate::parallel::map_costliest_first(&plan.jobs, AlignJob::cost_class, |job| {
+            job.run(&prepared)
+        });
         self.apply(sources, plan, done)
     }
 
@@ -216,6 +227,7 @@ impl MapMerger {
                 plan.jobs.push(AlignJob {
                     a: a.map,
                     b: b.map,
+                    versions,
                     options: self.align,
                     near: valid,
                     hint: suggested,

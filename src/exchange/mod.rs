@@ -506,10 +506,11 @@ impl Exchange {
                 .enumerate()
                 .flat_map(|(k, (_, _, _, plan))| (0..plan.jobs.len()).map(move |j| (k, j)))
                 .collect();
+            let prepared = crate::merge::align::PreparedMaps::default();
             let done = crate::parallel::map_costliest_first(
                 &jobs,
                 |&(k, j)| ready[k].3.jobs[j].cost_class(),
-                |&(k, j)| ready[k].3.jobs[j].run(),
+                |&(k, j)| ready[k].3.jobs[j].run(&prepared),
             );
             let mut done = done.into_iter();
             let mut applied = Vec::with_capacity(ready.len());

@@ -32,6 +32,8 @@ use crate::slam::field::LikelihoodField;
 use crate::slam::gauss_newton::{GaussNewtonOptions, GaussNewtonRefiner};
 use nalgebra::Point2;
 use serde::Serialize;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, OnceLock};
 
 /// Settings of the aligner; the defaults are what the evaluation harness measured.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -390,6 +392,17 @@ pub fn align(
     options: &AlignOptions,
     hint: Option<Pose2>,
 ) -> Alignment {
+    let (a, b) = PreparedMap::pair(a, b, options);
+    align_prepared(&a, &b, options, hint)
+}
+
+/// [`align`] on maps prepared already (see [`PreparedMap`]).
+pub fn align_prepared(
+    a: &PreparedMap,
+    b: &PreparedMap,
+    options: &AlignOptions,
+    hint: Option<Pose2>,
+) -> Alignment {
     if let Some(h) = hint {
         let near = align_searching(a, b, options, Some(h), false);
         if near.status == AlignStatus::Aligned {
@@ -408,6 +421,17 @@ pub fn align_near(
     options: &AlignOptions,
     guess: &Pose2,
 ) -> Alignment {
+    let (a, b) = PreparedMap::pair(a, b, options);
+    align_near_prepared(&a, &b, options, guess)
+}
+
+/// [`align_near`] on maps prepared already.
+pub fn align_near_prepared(
+    a: &PreparedMap,
+    b: &PreparedMap,
+    options: &AlignOptions,
+    guess: &Pose2,
+) -> Alignment {
     align_searching(a, b, options, Some(*guess), false)
 }
 
@@ -420,23 +444,19 @@ pub fn refine_at(
     options: &AlignOptions,
     transform: &Pose2,
 ) -> Option<Hypothesis> {
-    let (a, b) = (&a.cropped(1), &b.cropped(1));
-    let grids = Grids::new(a, b, options);
-    let pair = Pair::new(a, b, &grids, options, false)?;
+    let (a, b) = PreparedMap::pair(a, b, options);
+    let pair = Pair::new(&a, &b, options, false)?;
     Some(pair.precise(&(transform * pair.to_centre)))
 }
 
 fn align_searching(
-    a: &OccupancyGrid,
-    b: &OccupancyGrid,
+    a: &PreparedMap,
+    b: &PreparedMap,
     options: &AlignOptions,
     hint: Option<Pose2>,
     global_search: bool,
 ) -> Alignment {
-    // Saved maps are mostly unexplored: the work below scales with the grids' area.
-    let (a, b) = (&a.cropped(1), &b.cropped(1));
-    let grids = Grids::new(a, b, options);
-    let Some(pair) = Pair::new(a, b, &grids, options, global_search) else {
+    let Some(pair) = Pair::new(a, b, options, global_search) else {
         return Alignment {
             status: AlignStatus::Rejected,
             hypotheses: Vec::new(),
@@ -452,7 +472,7 @@ fn align_searching(
         };
         let duplicate = hypotheses.iter_mut().find(|o| {
             (o.transform.translation.vector - h.transform.translation.vector).norm()
-                < 2.0 * pair.grids.coarse
+                < 2.0 * pair.coarse
                 && angle_distance(o.theta, h.theta) < 2f64.to_radians()
         });
         match duplicate {
@@ -520,31 +540,172 @@ fn decide(mut hypotheses: Vec<Hypothesis>, options: &AlignOptions) -> Alignment 
     }
 }
 
-/// The grids a [`Pair`] compares, at the coarse search's and the coarser input's cell sizes (both
-/// maps at one size, so that the evidence compares like with like).
-struct Grids {
-    coarse: f64,
-    fine: f64,
-    a_coarse: OccupancyGrid,
-    b_coarse: OccupancyGrid,
-    a_fine: OccupancyGrid,
-    b_fine: OccupancyGrid,
+/// The cell sizes a pair is compared at: the global search's (`coarse`) and the coarser input's
+/// (`fine`), so that the evidence compares like with like.
+pub fn cell_sizes(a: &OccupancyGrid, b: &OccupancyGrid, options: &AlignOptions) -> (f64, f64) {
+    let fine = a.geometry().resolution().max(b.geometry().resolution());
+    let coarse = options
+        .coarse_resolution
+        .unwrap_or((2.5 * fine).clamp(COARSE_MIN, COARSE_MAX.max(fine)));
+    (coarse, fine)
 }
 
-impl Grids {
-    fn new(a: &OccupancyGrid, b: &OccupancyGrid, options: &AlignOptions) -> Self {
-        let fine = a.geometry().resolution().max(b.geometry().resolution());
-        let coarse = options
-            .coarse_resolution
-            .unwrap_or((2.5 * fine).clamp(COARSE_MIN, COARSE_MAX.max(fine)));
+/// One map made ready to be aligned at a pair's cell sizes ([`cell_sizes`]): its known part, its
+/// grids at both sizes, and what a pair reads of it as A (likelihood fields) or as B (wall
+/// points), each made when first asked and then kept. Everything here depends on the map and the
+/// cell sizes alone, so a map in several pairs (every merger of a round aligns each of its maps
+/// with every other) is prepared once for all of them, with the same results.
+pub struct PreparedMap {
+    /// The known part (saved maps are mostly unexplored: the work scales with the grids' area).
+    map: OccupancyGrid,
+    coarse: f64,
+    fine: f64,
+    coarse_grid: OccupancyGrid,
+    fine_grid: OccupancyGrid,
+    /// Wall points of the coarse grid (A's extent), of the map at the coarse and fine cells (B's
+    /// search points), of the fine grid (A's spectrum) and of the map at its own cells (B's last
+    /// refinement).
+    walls_of_coarse_grid: OnceLock<Vec<Point2<f64>>>,
+    walls_coarse: OnceLock<Vec<Point2<f64>>>,
+    walls_fine: OnceLock<Vec<Point2<f64>>>,
+    walls_of_fine_grid: OnceLock<Vec<Point2<f64>>>,
+    walls_native: OnceLock<Vec<Point2<f64>>>,
+    /// A's coarse field (free space penalised, frozen), by pyramid depth; its fine field; its
+    /// field on the pair's finer cells, by that cell size (bits of the f64).
+    fields_coarse: Mutex<Vec<(usize, Arc<LikelihoodField>)>>,
+    field_fine: OnceLock<LikelihoodField>,
+    fields_native: Mutex<Vec<(u64, Arc<LikelihoodField>)>>,
+}
+
+impl PreparedMap {
+    /// `map` made ready for pairs compared at `coarse` and `fine` cells.
+    pub fn new(map: &OccupancyGrid, coarse: f64, fine: f64) -> Self {
+        let map = map.cropped(1);
         Self {
+            coarse_grid: axis_aligned(&map, coarse),
+            fine_grid: axis_aligned(&map, fine),
+            map,
             coarse,
             fine,
-            a_coarse: axis_aligned(a, coarse),
-            b_coarse: axis_aligned(b, coarse),
-            a_fine: axis_aligned(a, fine),
-            b_fine: axis_aligned(b, fine),
+            walls_of_coarse_grid: OnceLock::new(),
+            walls_coarse: OnceLock::new(),
+            walls_fine: OnceLock::new(),
+            walls_of_fine_grid: OnceLock::new(),
+            walls_native: OnceLock::new(),
+            fields_coarse: Mutex::new(Vec::new()),
+            field_fine: OnceLock::new(),
+            fields_native: Mutex::new(Vec::new()),
         }
+    }
+
+    /// Both maps of a pair, prepared at its cell sizes.
+    pub fn pair(a: &OccupancyGrid, b: &OccupancyGrid, options: &AlignOptions) -> (Self, Self) {
+        let (coarse, fine) = cell_sizes(a, b, options);
+        (Self::new(a, coarse, fine), Self::new(b, coarse, fine))
+    }
+
+    /// The cell sizes it was prepared at.
+    pub fn cell_sizes(&self) -> (f64, f64) {
+        (self.coarse, self.fine)
+    }
+
+    fn walls_of_coarse_grid(&self) -> &[Point2<f64>] {
+        self.walls_of_coarse_grid
+            .get_or_init(|| wall_points(&self.coarse_grid, self.coarse))
+    }
+
+    fn walls_coarse(&self) -> &[Point2<f64>] {
+        self.walls_coarse
+            .get_or_init(|| wall_points(&self.map, self.coarse))
+    }
+
+    fn walls_fine(&self) -> &[Point2<f64>] {
+        self.walls_fine
+            .get_or_init(|| wall_points(&self.map, self.fine))
+    }
+
+    fn walls_of_fine_grid(&self) -> &[Point2<f64>] {
+        self.walls_of_fine_grid
+            .get_or_init(|| wall_points(&self.fine_grid, self.fine))
+    }
+
+    fn walls_native(&self) -> &[Point2<f64>] {
+        self.walls_native
+            .get_or_init(|| wall_points(&self.map, self.map.geometry().resolution()))
+    }
+
+    /// The coarse field with a pyramid of `depth` levels, free space penalised, frozen.
+    fn field_coarse(&self, depth: usize) -> Arc<LikelihoodField> {
+        let mut fields = self.fields_coarse.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, f)) = fields.iter().find(|(d, _)| *d == depth) {
+            return f.clone();
+        }
+        let mut field = LikelihoodField::of_map(&self.coarse_grid, 1.0, depth);
+        field.penalise_free(&self.coarse_grid, FREE_PENALTY, FREE_BEYOND);
+        field.freeze();
+        let field = Arc::new(field);
+        fields.push((depth, field.clone()));
+        field
+    }
+
+    /// The fine field, frozen: the narrow searches on it then bound each block with one look-up
+    /// instead of four, and tighter (the native field's search is too small to pay for it).
+    fn field_fine(&self) -> &LikelihoodField {
+        self.field_fine.get_or_init(|| {
+            let mut field = LikelihoodField::of_map(&self.fine_grid, 1.5, 3);
+            field.freeze();
+            field
+        })
+    }
+
+    /// The field the last refinement runs on: on the pair's finer input's cells (`finest`), the
+    /// same kernel width in metres as the narrow kernel at the coarser input's.
+    fn field_native(&self, finest: f64) -> Arc<LikelihoodField> {
+        let mut fields = self.fields_native.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, f)) = fields.iter().find(|(r, _)| *r == finest.to_bits()) {
+            return f.clone();
+        }
+        let resampled;
+        let grid = if finest == self.fine {
+            &self.fine_grid
+        } else {
+            resampled = axis_aligned(&self.map, finest);
+            &resampled
+        };
+        let field = Arc::new(LikelihoodField::of_map(
+            grid,
+            NATIVE_SIGMA * self.fine / finest,
+            2,
+        ));
+        fields.push((finest.to_bits(), field.clone()));
+        field
+    }
+}
+
+/// Maps prepared for alignment, shared by the pairs they are in: in a merge of several maps each
+/// is in a pair with every other (and in a round of the exchange, at every merger that holds it),
+/// and its preparation is made once, by the first pair that asks (the others wait for it).
+/// Keyed by what tells the caller's maps apart (the exchange: a map's fingerprint; a merge: its
+/// index) and by the cell sizes, which is all a preparation depends on.
+#[derive(Default)]
+pub struct PreparedMaps {
+    maps: Mutex<PreparedByKey>,
+}
+
+type PreparedByKey = HashMap<(u64, u64, u64), Arc<OnceLock<Arc<PreparedMap>>>>;
+
+impl PreparedMaps {
+    /// `map`, which `key` stands for, prepared at `sizes` (coarse, fine: [`cell_sizes`]).
+    pub fn get(&self, map: &OccupancyGrid, key: u64, sizes: (f64, f64)) -> Arc<PreparedMap> {
+        let slot = self
+            .maps
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .entry((key, sizes.0.to_bits(), sizes.1.to_bits()))
+            .or_default()
+            .clone();
+        slot.get_or_init(|| Arc::new(PreparedMap::new(map, sizes.0, sizes.1)))
+            .clone()
     }
 }
 
@@ -557,8 +718,9 @@ struct Pair<'a> {
     options: &'a AlignOptions,
     /// Over every overlapping translation and the spectra's rotations, or only near a guess.
     global: bool,
-    /// The grids compared, and their cell sizes.
-    grids: &'a Grids,
+    /// The cell sizes compared at.
+    coarse: f64,
+    fine: f64,
     /// The Hough rotations, each with its half-turn twin (none when only a guess is refined).
     rotations: Vec<f64>,
     a_centre: Point2<f64>,
@@ -568,9 +730,9 @@ struct Pair<'a> {
     from_centre: Pose2,
     /// Half the span of translations that make the maps overlap at all (m).
     reach: f64,
-    field_coarse: LikelihoodField,
-    field_fine: LikelihoodField,
-    field_native: LikelihoodField,
+    field_coarse: Arc<LikelihoodField>,
+    field_fine: &'a LikelihoodField,
+    field_native: Arc<LikelihoodField>,
     /// B's walls in its centre frame: an even subset at the coarse cells (the global search),
     /// all of them there (a hint's search), a subset at the fine cells and one at B's own cells.
     search_c: Vec<Point2<f64>>,
@@ -587,21 +749,21 @@ struct Pair<'a> {
 impl<'a> Pair<'a> {
     /// `None` when a map has (almost) no walls.
     fn new(
-        a: &OccupancyGrid,
-        b: &OccupancyGrid,
-        grids: &'a Grids,
+        a: &'a PreparedMap,
+        b: &'a PreparedMap,
         options: &'a AlignOptions,
         global_search: bool,
     ) -> Option<Self> {
-        let (coarse, fine) = (grids.coarse, grids.fine);
-        let pa = wall_points(&grids.a_coarse, coarse);
-        let pb_coarse = wall_points(b, coarse);
-        let pb_fine = wall_points(b, fine);
+        debug_assert_eq!(a.cell_sizes(), b.cell_sizes(), "one pair's cell sizes");
+        let (coarse, fine) = (a.coarse, a.fine);
+        let pa = a.walls_of_coarse_grid();
+        let pb_coarse = b.walls_coarse();
+        let pb_fine = b.walls_fine();
         if pa.len() < 3 || pb_coarse.len() < 3 {
             return None;
         }
-        let (a_lo, a_hi) = bounding_box(&pa);
-        let (b_lo, b_hi) = bounding_box(&pb_coarse);
+        let (a_lo, a_hi) = bounding_box(pa);
+        let (b_lo, b_hi) = bounding_box(pb_coarse);
         let a_centre = Point2::from((a_lo.coords + a_hi.coords) / 2.0);
         let b_centre = Point2::from((b_lo.coords + b_hi.coords) / 2.0);
         // Any overlap at all keeps the centres within half the summed diagonals.
@@ -612,26 +774,17 @@ impl<'a> Pair<'a> {
             (NEAR_WINDOW_M / coarse).ceil() as usize
         };
         let depth = (usize::BITS - (2 * window_cells + 1).leading_zeros()) as usize;
-        let mut field_coarse = LikelihoodField::of_map(&grids.a_coarse, 1.0, depth.min(MAX_DEPTH));
-        field_coarse.penalise_free(&grids.a_coarse, FREE_PENALTY, FREE_BEYOND);
-        field_coarse.freeze();
-        // Frozen: the narrow searches on the fine field then bound each block with one look-up
-        // instead of four, and tighter (the native field's search is too small to pay for it).
-        let mut field_fine = LikelihoodField::of_map(&grids.a_fine, 1.5, 3);
-        field_fine.freeze();
-        // The last refinement runs on the finer input's cells (the same kernel width in metres),
-        // with B's wall cells at its own size: the coarser map's cells quantise, their mean does
-        // not.
-        let finest = a.geometry().resolution().min(b.geometry().resolution());
-        let resampled;
-        let a_finest = if finest == fine {
-            &grids.a_fine
-        } else {
-            resampled = axis_aligned(a, finest);
-            &resampled
-        };
-        let field_native = LikelihoodField::of_map(a_finest, NATIVE_SIGMA * fine / finest, 2);
-        let pb_native = evenly(&wall_points(b, b.geometry().resolution()), NATIVE_POINTS);
+        let field_coarse = a.field_coarse(depth.min(MAX_DEPTH));
+        let field_fine = a.field_fine();
+        // The last refinement runs on the finer input's cells, with B's wall cells at its own
+        // size: the coarser map's cells quantise, their mean does not.
+        let finest = a
+            .map
+            .geometry()
+            .resolution()
+            .min(b.map.geometry().resolution());
+        let field_native = a.field_native(finest);
+        let pb_native = evenly(b.walls_native(), NATIVE_POINTS);
 
         // Rotations: the spectra's peaks and their half-turn twins.
         let rotations = if global_search {
@@ -642,8 +795,8 @@ impl<'a> Pair<'a> {
                     .collect();
                 hough::spectrum(&centred, SPECTRUM_BINS, fine)
             };
-            let sa = spectrum(&wall_points(&grids.a_fine, fine), a_centre);
-            let sb = spectrum(&pb_fine, b_centre);
+            let sa = spectrum(a.walls_of_fine_grid(), a_centre);
+            let sb = spectrum(pb_fine, b_centre);
             hough::rotation_candidates(&sa, &sb, options.rotation_peaks, PEAK_SEPARATION_BINS)
                 .into_iter()
                 .flat_map(|(phi, _)| [phi, phi + std::f64::consts::PI])
@@ -658,7 +811,8 @@ impl<'a> Pair<'a> {
         Some(Self {
             options,
             global: global_search,
-            grids,
+            coarse,
+            fine,
             rotations,
             a_centre,
             to_centre,
@@ -668,17 +822,17 @@ impl<'a> Pair<'a> {
             field_fine,
             field_native,
             // The global search's cost grows with the points; an even subset keeps its shape.
-            search_c: centred(&evenly(&pb_coarse, GLOBAL_SEARCH_POINTS)),
-            coarse_c: centred(&pb_coarse),
-            fine_c: centred(&evenly(&pb_fine, LOCAL_SEARCH_POINTS)),
+            search_c: centred(&evenly(pb_coarse, GLOBAL_SEARCH_POINTS)),
+            coarse_c: centred(pb_coarse),
+            fine_c: centred(&evenly(pb_fine, LOCAL_SEARCH_POINTS)),
             native_search_c: centred(&evenly(&pb_native, LOCAL_SEARCH_POINTS)),
             native_c: centred(&pb_native),
             coarse_verifier: Verifier::with_tolerance(
-                &grids.a_coarse,
-                &grids.b_coarse,
+                &a.coarse_grid,
+                &b.coarse_grid,
                 DriftTolerance::RIGID,
             ),
-            verifier: Verifier::with_tolerance(&grids.a_fine, &grids.b_fine, options.drift),
+            verifier: Verifier::with_tolerance(&a.fine_grid, &b.fine_grid, options.drift),
             refiner: GaussNewtonRefiner::new(GaussNewtonOptions {
                 max_shift: coarse,
                 iterations: 30,
@@ -695,7 +849,7 @@ impl<'a> Pair<'a> {
     /// in B's open space scores as well there.
     fn candidates(&self, hint: Option<Pose2>) -> Vec<(Pose2, f64)> {
         let global = matcher(self.reach, BIN / 2.0);
-        let separation = (1.0 / self.grids.coarse).ceil() as i32;
+        let separation = (1.0 / self.coarse).ceil() as i32;
         let rotations = hint
             .filter(|_| self.global)
             .map(|h| xy_theta(&h).2)
@@ -748,14 +902,14 @@ impl<'a> Pair<'a> {
     /// start (hollow double walls in a small overlap); when it moved that far and does not pass,
     /// the start itself is settled too, and the better kept.
     fn refine(&self, start: &Pose2) -> Hypothesis {
-        let widened = matcher(2.0 * self.grids.coarse, COARSE_LOCAL_BINS * BIN)
+        let widened = matcher(2.0 * self.coarse, COARSE_LOCAL_BINS * BIN)
             .best_match(&self.field_coarse, &self.search_c, start, &NO_PRIOR)
             .map_or(*start, |m| m.pose);
         let h = self.settled(&widened);
         let (x0, y0, t0) = xy_theta(start);
         let (x1, y1, t1) = xy_theta(&widened);
         let moved = angle_distance(t0, t1) > FAR_TURN_BINS * BIN
-            || (x1 - x0).hypot(y1 - y0) > FAR_SHIFT_CELLS * self.grids.coarse;
+            || (x1 - x0).hypot(y1 - y0) > FAR_SHIFT_CELLS * self.coarse;
         if h.valid || !moved {
             return h;
         }
@@ -771,7 +925,7 @@ impl<'a> Pair<'a> {
     /// there, and, unless the evidence already rules it out, Gauss–Newton on the finer input's
     /// cells with a narrow kernel (sub-cell, sub-degree).
     fn settled(&self, start: &Pose2) -> Hypothesis {
-        let lattice = matcher(2.0 * self.grids.coarse, BIN)
+        let lattice = matcher(2.0 * self.coarse, BIN)
             .best_match(&self.field_fine, &self.fine_c, start, &NO_PRIOR)
             .map_or(*start, |m| m.pose);
         let basin = self
@@ -797,7 +951,7 @@ impl<'a> Pair<'a> {
     /// kernel's optimum, outside Gauss–Newton's reach (twice-coarser views of a small overlap).
     fn polish(&self, h: &Hypothesis) -> Hypothesis {
         let start = h.transform * self.to_centre;
-        let on_lattice = matcher(2.0 * self.grids.fine, NATIVE_LOCAL_BINS * BIN)
+        let on_lattice = matcher(2.0 * self.fine, NATIVE_LOCAL_BINS * BIN)
             .best_match(&self.field_native, &self.native_search_c, &start, &NO_PRIOR)
             .map_or(start, |m| m.pose);
         self.precise(&on_lattice)

@@ -2,7 +2,9 @@
 //! maps join map 0 through their most reliable pairs, and those that joined are fused in map 0's
 //! frame. The outputs are written only when every input was read and checked.
 
-use super::align::{AlignOptions, AlignStatus, Alignment, Hypothesis, align};
+use super::align::{
+    AlignOptions, AlignStatus, Alignment, Hypothesis, PreparedMaps, align_prepared, cell_sizes,
+};
 use super::fuse::{FusionRule, fuse};
 use super::multi::{Joined, LoopCheck, edges, join};
 use crate::error::{Error, Result};
@@ -229,6 +231,8 @@ pub fn merge_maps(
         .flat_map(|a| (a + 1..maps.len()).map(move |b| (a, b)))
         .collect();
     // Pairs align independently; the results come back in the pairs' order whatever the threads.
+    // Each map is in a pair with every other: prepared once for all of them.
+    let prepared = PreparedMaps::default();
     let alignments = crate::parallel::map(&pairs, |&(a, b)| {
         let started = Instant::now();
         let hint = hints.iter().find_map(|&(i, j, t)| {
@@ -240,7 +244,13 @@ pub fn merge_maps(
                 None
             }
         });
-        let al = align(&maps[a], &maps[b], options, hint);
+        let sizes = cell_sizes(&maps[a], &maps[b], options);
+        let al = align_prepared(
+            &prepared.get(&maps[a], a as u64, sizes),
+            &prepared.get(&maps[b], b as u64, sizes),
+            options,
+            hint,
+        );
         ((a, b), al, started.elapsed().as_secs_f64() * 1e3)
     });
     let finest = finest_resolution(maps);
