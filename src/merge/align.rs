@@ -926,11 +926,9 @@ impl<'a> Pair<'a> {
     /// cells with a narrow kernel (sub-cell, sub-degree).
     fn settled(&self, start: &Pose2) -> Hypothesis {
         let lattice = matcher(2.0 * self.coarse, BIN)
-            .best_match(&self.field_fine, &self.fine_c, start, &NO_PRIOR)
+            .best_match(self.field_fine, &self.fine_c, start, &NO_PRIOR)
             .map_or(*start, |m| m.pose);
-        let basin = self
-            .refiner
-            .refine(&self.field_fine, &self.fine_c, &lattice);
+        let basin = self.refiner.refine(self.field_fine, &self.fine_c, &lattice);
         let h = self.judged(&basin);
         // Most aliases score nothing; the precise pass is for the others, and for one whose walls
         // agree but that the fine field's wider kernel held a degree or two off (its

@@ -57,6 +57,15 @@ pub struct CorrelativeMatcher {
     options: CorrelativeOptions,
 }
 
+/// How many distinct leaves a search keeps, how far apart, and whether it skips the blocks that
+/// [`suppressed`] says cannot change them (always, but for the test that shows it changes nothing).
+#[derive(Clone, Copy)]
+struct Search {
+    keep: usize,
+    separation: i32,
+    skip_suppressed: bool,
+}
+
 #[derive(Clone, Copy)]
 struct Candidate {
     rotation: usize,
@@ -104,6 +113,27 @@ impl CorrelativeMatcher {
         keep: usize,
         separation: i32,
     ) -> Vec<Match> {
+        let search = Search {
+            keep,
+            separation,
+            skip_suppressed: true,
+        };
+        self.search(field, points, prior, uncertainty, search)
+    }
+
+    fn search(
+        &self,
+        field: &LikelihoodField,
+        points: &[Point2<f64>],
+        prior: &Pose2,
+        uncertainty: &MotionPrior,
+        search: Search,
+    ) -> Vec<Match> {
+        let Search {
+            keep,
+            separation,
+            skip_suppressed,
+        } = search;
         if points.is_empty() || keep == 0 {
             return Vec::new();
         }
@@ -200,6 +230,13 @@ impl CorrelativeMatcher {
             if c.score <= bar || c.fit < self.options.min_score as f32 {
                 continue;
             }
+            if skip_suppressed
+                && k > 0
+                && separation > 0
+                && suppressed(&kept, &c, (1i32 << k) - 1, separation)
+            {
+                continue;
+            }
             if k == 0 {
                 let near = kept.iter().position(|o| {
                     (o.dx - c.dx).abs() <= separation && (o.dy - c.dy).abs() <= separation
@@ -250,6 +287,33 @@ impl CorrelativeMatcher {
             })
             .collect()
     }
+}
+
+/// Whether no leaf of `node`'s block (`span` cells past its corner on each axis) can change the
+/// kept leaves: every leaf of it lies within `separation` of a kept one, and every kept leaf
+/// within `separation` of any part of it scores at least the node's bound. Each such leaf would
+/// be compared with the first kept leaf near it and lose, so the block is skipped unvisited, with
+/// the same result. Around a strong maximum most of the search's nodes are such blocks: they
+/// bound high, yet can only lose to the maximum they surround.
+fn suppressed(kept: &[Candidate], node: &Candidate, span: i32, separation: i32) -> bool {
+    let (x0, x1, y0, y1) = (node.dx, node.dx + span, node.dy, node.dy + span);
+    let covers = |o: &Candidate| {
+        o.dx - separation <= x0
+            && x1 <= o.dx + separation
+            && o.dy - separation <= y0
+            && y1 <= o.dy + separation
+    };
+    let touches = |o: &Candidate| {
+        o.dx - separation <= x1
+            && x0 <= o.dx + separation
+            && o.dy - separation <= y1
+            && y0 <= o.dy + separation
+    };
+    kept.iter().any(covers)
+        && kept
+            .iter()
+            .filter(|o| touches(o))
+            .all(|o| o.score >= node.score)
 }
 
 #[cfg(test)]
@@ -362,5 +426,43 @@ mod tests {
                 .best_match(&field, &points, &pose(0.0, 0.0, 0.0), &LOOSE)
                 .is_none()
         );
+    }
+
+    #[test]
+    fn skipping_the_blocks_a_kept_maximum_suppresses_changes_no_kept_match() {
+        let map = room();
+        let mut field = LikelihoodField::of_map(&map, 1.0, 5);
+        field.freeze();
+        let matcher = CorrelativeMatcher::new(CorrelativeOptions {
+            linear_window: 1.2,
+            angular_window: 0.1,
+            min_score: 0.0,
+        });
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(23);
+        for case in 0..12 {
+            let truth = pose(
+                rng.random_range(-1.5..1.5),
+                rng.random_range(-1.5..1.5),
+                rng.random_range(-3.0..3.0),
+            );
+            let points = points_seen(&map, &truth);
+            let prior = truth * pose(rng.random_range(-0.5..0.5), 0.3, 0.05);
+            let (keep, separation) = ([1, 4, 12][case % 3], [2, 5, 8][case % 3]);
+            let run = |skip_suppressed| {
+                let search = Search {
+                    keep,
+                    separation,
+                    skip_suppressed,
+                };
+                matcher.search(&field, &points, &prior, &LOOSE, search)
+            };
+            let (fast, full) = (run(true), run(false));
+            assert_eq!(
+                full.len(),
+                keep,
+                "case {case}: the window holds that many maxima"
+            );
+            assert_eq!(fast, full, "case {case}");
+        }
     }
 }
