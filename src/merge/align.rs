@@ -562,19 +562,49 @@ pub struct PreparedMap {
     fine: f64,
     coarse_grid: OccupancyGrid,
     fine_grid: OccupancyGrid,
-    /// Wall points of the coarse grid (A's extent), of the map at the coarse and fine cells (B's
-    /// search points), of the fine grid (A's spectrum) and of the map at its own cells (B's last
-    /// refinement).
-    walls_of_coarse_grid: OnceLock<Vec<Point2<f64>>>,
-    walls_coarse: OnceLock<Vec<Point2<f64>>>,
-    walls_fine: OnceLock<Vec<Point2<f64>>>,
-    walls_of_fine_grid: OnceLock<Vec<Point2<f64>>>,
-    walls_native: OnceLock<Vec<Point2<f64>>>,
+    /// Its wall points, each kind made once (see [`Walls`]).
+    walls: [OnceLock<Vec<Point2<f64>>>; Walls::KINDS],
     /// A's coarse field (free space penalised, frozen), by pyramid depth; its fine field; its
     /// field on the pair's finer cells, by that cell size (bits of the f64).
-    fields_coarse: Mutex<Vec<(usize, Arc<LikelihoodField>)>>,
+    fields_coarse: Memo<usize, LikelihoodField>,
     field_fine: OnceLock<LikelihoodField>,
-    fields_native: Mutex<Vec<(u64, Arc<LikelihoodField>)>>,
+    fields_native: Memo<u64, LikelihoodField>,
+}
+
+/// The wall points a pair reads of a map: of its coarse grid (A's extent), of the map at the
+/// coarse and the fine cells (B's search points), of its fine grid (A's spectrum) and of the map
+/// at its own cells (B's last refinement).
+#[derive(Clone, Copy)]
+enum Walls {
+    OfCoarseGrid,
+    AtCoarse,
+    AtFine,
+    OfFineGrid,
+    AtOwnCells,
+}
+
+impl Walls {
+    const KINDS: usize = 5;
+}
+
+/// Values made once per key, for the few keys a prepared map is asked for (the pair's window
+/// sets a field's depth; the pair's finer input, the native field's cells).
+struct Memo<K, V>(Mutex<Vec<(K, Arc<V>)>>);
+
+impl<K: PartialEq, V> Memo<K, V> {
+    fn new() -> Self {
+        Self(Mutex::new(Vec::new()))
+    }
+
+    fn get_or(&self, key: K, make: impl FnOnce() -> V) -> Arc<V> {
+        let mut made = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, v)) = made.iter().find(|(k, _)| *k == key) {
+            return v.clone();
+        }
+        let v = Arc::new(make());
+        made.push((key, v.clone()));
+        v
+    }
 }
 
 impl PreparedMap {
@@ -587,14 +617,10 @@ impl PreparedMap {
             map,
             coarse,
             fine,
-            walls_of_coarse_grid: OnceLock::new(),
-            walls_coarse: OnceLock::new(),
-            walls_fine: OnceLock::new(),
-            walls_of_fine_grid: OnceLock::new(),
-            walls_native: OnceLock::new(),
-            fields_coarse: Mutex::new(Vec::new()),
+            walls: Default::default(),
+            fields_coarse: Memo::new(),
             field_fine: OnceLock::new(),
-            fields_native: Mutex::new(Vec::new()),
+            fields_native: Memo::new(),
         }
     }
 
@@ -609,43 +635,24 @@ impl PreparedMap {
         (self.coarse, self.fine)
     }
 
-    fn walls_of_coarse_grid(&self) -> &[Point2<f64>] {
-        self.walls_of_coarse_grid
-            .get_or_init(|| wall_points(&self.coarse_grid, self.coarse))
-    }
-
-    fn walls_coarse(&self) -> &[Point2<f64>] {
-        self.walls_coarse
-            .get_or_init(|| wall_points(&self.map, self.coarse))
-    }
-
-    fn walls_fine(&self) -> &[Point2<f64>] {
-        self.walls_fine
-            .get_or_init(|| wall_points(&self.map, self.fine))
-    }
-
-    fn walls_of_fine_grid(&self) -> &[Point2<f64>] {
-        self.walls_of_fine_grid
-            .get_or_init(|| wall_points(&self.fine_grid, self.fine))
-    }
-
-    fn walls_native(&self) -> &[Point2<f64>] {
-        self.walls_native
-            .get_or_init(|| wall_points(&self.map, self.map.geometry().resolution()))
+    fn walls(&self, kind: Walls) -> &[Point2<f64>] {
+        self.walls[kind as usize].get_or_init(|| match kind {
+            Walls::OfCoarseGrid => wall_points(&self.coarse_grid, self.coarse),
+            Walls::AtCoarse => wall_points(&self.map, self.coarse),
+            Walls::AtFine => wall_points(&self.map, self.fine),
+            Walls::OfFineGrid => wall_points(&self.fine_grid, self.fine),
+            Walls::AtOwnCells => wall_points(&self.map, self.map.geometry().resolution()),
+        })
     }
 
     /// The coarse field with a pyramid of `depth` levels, free space penalised, frozen.
     fn field_coarse(&self, depth: usize) -> Arc<LikelihoodField> {
-        let mut fields = self.fields_coarse.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some((_, f)) = fields.iter().find(|(d, _)| *d == depth) {
-            return f.clone();
-        }
-        let mut field = LikelihoodField::of_map(&self.coarse_grid, 1.0, depth);
-        field.penalise_free(&self.coarse_grid, FREE_PENALTY, FREE_BEYOND);
-        field.freeze();
-        let field = Arc::new(field);
-        fields.push((depth, field.clone()));
-        field
+        self.fields_coarse.get_or(depth, || {
+            let mut field = LikelihoodField::of_map(&self.coarse_grid, 1.0, depth);
+            field.penalise_free(&self.coarse_grid, FREE_PENALTY, FREE_BEYOND);
+            field.freeze();
+            field
+        })
     }
 
     /// The fine field, frozen: the narrow searches on it then bound each block with one look-up
@@ -661,24 +668,16 @@ impl PreparedMap {
     /// The field the last refinement runs on: on the pair's finer input's cells (`finest`), the
     /// same kernel width in metres as the narrow kernel at the coarser input's.
     fn field_native(&self, finest: f64) -> Arc<LikelihoodField> {
-        let mut fields = self.fields_native.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some((_, f)) = fields.iter().find(|(r, _)| *r == finest.to_bits()) {
-            return f.clone();
-        }
-        let resampled;
-        let grid = if finest == self.fine {
-            &self.fine_grid
-        } else {
-            resampled = axis_aligned(&self.map, finest);
-            &resampled
-        };
-        let field = Arc::new(LikelihoodField::of_map(
-            grid,
-            NATIVE_SIGMA * self.fine / finest,
-            2,
-        ));
-        fields.push((finest.to_bits(), field.clone()));
-        field
+        self.fields_native.get_or(finest.to_bits(), || {
+            let resampled;
+            let grid = if finest == self.fine {
+                &self.fine_grid
+            } else {
+                resampled = axis_aligned(&self.map, finest);
+                &resampled
+            };
+            LikelihoodField::of_map(grid, NATIVE_SIGMA * self.fine / finest, 2)
+        })
     }
 }
 
@@ -756,9 +755,9 @@ impl<'a> Pair<'a> {
     ) -> Option<Self> {
         debug_assert_eq!(a.cell_sizes(), b.cell_sizes(), "one pair's cell sizes");
         let (coarse, fine) = (a.coarse, a.fine);
-        let pa = a.walls_of_coarse_grid();
-        let pb_coarse = b.walls_coarse();
-        let pb_fine = b.walls_fine();
+        let pa = a.walls(Walls::OfCoarseGrid);
+        let pb_coarse = b.walls(Walls::AtCoarse);
+        let pb_fine = b.walls(Walls::AtFine);
         if pa.len() < 3 || pb_coarse.len() < 3 {
             return None;
         }
@@ -784,7 +783,7 @@ impl<'a> Pair<'a> {
             .resolution()
             .min(b.map.geometry().resolution());
         let field_native = a.field_native(finest);
-        let pb_native = evenly(b.walls_native(), NATIVE_POINTS);
+        let pb_native = evenly(b.walls(Walls::AtOwnCells), NATIVE_POINTS);
 
         // Rotations: the spectra's peaks and their half-turn twins.
         let rotations = if global_search {
@@ -795,7 +794,7 @@ impl<'a> Pair<'a> {
                     .collect();
                 hough::spectrum(&centred, SPECTRUM_BINS, fine)
             };
-            let sa = spectrum(a.walls_of_fine_grid(), a_centre);
+            let sa = spectrum(a.walls(Walls::OfFineGrid), a_centre);
             let sb = spectrum(pb_fine, b_centre);
             hough::rotation_candidates(&sa, &sb, options.rotation_peaks, PEAK_SEPARATION_BINS)
                 .into_iter()
