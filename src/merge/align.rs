@@ -32,7 +32,6 @@ use crate::slam::field::LikelihoodField;
 use crate::slam::gauss_newton::{GaussNewtonOptions, GaussNewtonRefiner};
 use nalgebra::Point2;
 use serde::Serialize;
-use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
 
 /// Settings of the aligner; the defaults are what the evaluation harness measured.
@@ -260,10 +259,10 @@ pub fn wall_points(grid: &OccupancyGrid, resolution: f64) -> Vec<Point2<f64>> {
             (p.y / resolution).floor() as i64,
         )
     };
-    let occupied: Vec<usize> = (0..g.len())
+    let keys: Vec<(i64, i64)> = (0..g.len())
         .filter(|&i| grid.state(i) == CellState::Occupied)
+        .map(key_of)
         .collect();
-    let keys: Vec<(i64, i64)> = occupied.iter().map(|&i| key_of(i)).collect();
     if keys.is_empty() {
         return Vec::new();
     }
@@ -273,8 +272,8 @@ pub fn wall_points(grid: &OccupancyGrid, resolution: f64) -> Vec<Point2<f64>> {
         ((i64::MAX, i64::MAX), (i64::MIN, i64::MIN)),
         |(lo, hi), &(x, y)| ((lo.0.min(x), lo.1.min(y)), (hi.0.max(x), hi.1.max(y))),
     );
-    let span = (hi.0 - lo.0 + 1).max(0) as usize;
-    let mut seen = vec![false; span * (hi.1 - lo.1 + 1).max(0) as usize];
+    let span = (hi.0 - lo.0 + 1) as usize;
+    let mut seen = vec![false; span * (hi.1 - lo.1 + 1) as usize];
     let mut out = Vec::new();
     for (x, y) in keys {
         let slot = &mut seen[(y - lo.1) as usize * span + (x - lo.0) as usize];
@@ -587,9 +586,13 @@ impl Walls {
     const KINDS: usize = 5;
 }
 
-/// Values made once per key, for the few keys a prepared map is asked for (the pair's window
-/// sets a field's depth; the pair's finer input, the native field's cells).
-struct Memo<K, V>(Mutex<Vec<(K, Arc<V>)>>);
+/// Values made once per key and shared: the first caller of a key makes its value while callers
+/// of other keys go on (the lock is held only to find the key's slot), and callers of the same key
+/// wait for it. For the few keys at hand: a map's fields by depth or cell size, a merge's maps.
+struct Memo<K, V>(Mutex<Vec<(K, Slot<V>)>>);
+
+/// One key's value, made by whoever gets to it first.
+type Slot<V> = Arc<OnceLock<Arc<V>>>;
 
 impl<K: PartialEq, V> Memo<K, V> {
     fn new() -> Self {
@@ -597,13 +600,18 @@ impl<K: PartialEq, V> Memo<K, V> {
     }
 
     fn get_or(&self, key: K, make: impl FnOnce() -> V) -> Arc<V> {
-        let mut made = self.0.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some((_, v)) = made.iter().find(|(k, _)| *k == key) {
-            return v.clone();
-        }
-        let v = Arc::new(make());
-        made.push((key, v.clone()));
-        v
+        let slot = {
+            let mut slots = self.0.lock().unwrap_or_else(|e| e.into_inner());
+            match slots.iter().find(|(k, _)| *k == key) {
+                Some((_, slot)) => slot.clone(),
+                None => {
+                    let slot = Arc::new(OnceLock::new());
+                    slots.push((key, slot.clone()));
+                    slot
+                }
+            }
+        };
+        slot.get_or_init(|| Arc::new(make())).clone()
     }
 }
 
@@ -686,25 +694,21 @@ impl PreparedMap {
 /// and its preparation is made once, by the first pair that asks (the others wait for it).
 /// Keyed by what tells the caller's maps apart (the exchange: a map's fingerprint; a merge: its
 /// index) and by the cell sizes, which is all a preparation depends on.
-#[derive(Default)]
-pub struct PreparedMaps {
-    maps: Mutex<PreparedByKey>,
-}
+pub struct PreparedMaps(Memo<(u64, u64, u64), PreparedMap>);
 
-type PreparedByKey = HashMap<(u64, u64, u64), Arc<OnceLock<Arc<PreparedMap>>>>;
+impl Default for PreparedMaps {
+    fn default() -> Self {
+        Self(Memo::new())
+    }
+}
 
 impl PreparedMaps {
     /// `map`, which `key` stands for, prepared at `sizes` (coarse, fine: [`cell_sizes`]).
     pub fn get(&self, map: &OccupancyGrid, key: u64, sizes: (f64, f64)) -> Arc<PreparedMap> {
-        let slot = self
-            .maps
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .entry((key, sizes.0.to_bits(), sizes.1.to_bits()))
-            .or_default()
-            .clone();
-        slot.get_or_init(|| Arc::new(PreparedMap::new(map, sizes.0, sizes.1)))
-            .clone()
+        self.0
+            .get_or((key, sizes.0.to_bits(), sizes.1.to_bits()), || {
+                PreparedMap::new(map, sizes.0, sizes.1)
+            })
     }
 }
 
