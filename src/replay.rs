@@ -222,7 +222,9 @@ pub fn read_recording(
         };
         let (beams, first_bearing, increment) =
             (first.ranges.len(), first.first_bearing, first.increment);
-        let max_range = max_range.or(first.max_range).unwrap_or(81.8);
+        let max_range = max_range
+            .or(first.max_range.map(f64::from))
+            .unwrap_or(f64::from(carmen::FLASER_MAX_RANGE_M));
         for s in &log.scans {
             if s.ranges.len() != beams
                 || s.increment != increment
@@ -243,7 +245,7 @@ pub fn read_recording(
         Recording {
             format: "carmen",
             robot: "robot".into(),
-            layout: BeamLayout::centred(first_bearing, increment, max_range),
+            layout: BeamLayout::centred(first_bearing.into(), increment.into(), max_range),
             scans: log
                 .scans
                 .into_iter()

@@ -174,16 +174,31 @@ fn a_carmen_log_written_as_a_bag_by_rosbags_maps_as_the_log_does() {
     };
     let dir = tempfile::tempdir().unwrap();
     let reference = dir.path().join("from-log");
-    // The front end alone: the back end's accept-or-refuse of a closure at its threshold can tip
-    // either way on the 10 µm that float32 beam angles move the first matches.
-    run_ok(
-        mrmap()
-            .arg("slam")
-            .arg(&log)
-            .args(["--no-loop-closure", "--out"])
-            .arg(&reference),
-    );
+    // With loop closure, as a user maps: a closure accepted at its threshold in one and refused in
+    // the other would part the trajectories by centimetres.
+    run_ok(mrmap().arg("slam").arg(&log).arg("--out").arg(&reference));
     let expected = trajectory(&reference);
+    let closures = |dir: &Path| {
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("slam.json")).unwrap()).unwrap();
+        let accepted = report["loop_closure"]["closures_accepted"]
+            .as_u64()
+            .unwrap();
+        // Which scans each closure joins; its score may differ in the last digits.
+        let joined: Vec<(u64, u64)> = report["closures"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| (c["scan"].as_u64().unwrap(), c["anchor"].as_u64().unwrap()))
+            .collect();
+        (accepted, joined)
+    };
+    let expected_closures = closures(&reference);
+    assert!(
+        expected_closures.0 >= 10,
+        "ACES closes its loops: {} closures",
+        expected_closures.0
+    );
     // Odometry as a topic, or as /tf (found without being asked: the bag has no Odometry topic).
     for (storage, extra) in [
         ("mcap", None),
@@ -206,12 +221,11 @@ fn a_carmen_log_written_as_a_bag_by_rosbags_maps_as_the_log_does() {
         let out = dir
             .path()
             .join(format!("slam-{storage}{}", extra.unwrap_or("")));
-        run_ok(
-            mrmap()
-                .arg("slam")
-                .arg(&bag)
-                .args(["--no-loop-closure", "--out"])
-                .arg(&out),
+        run_ok(mrmap().arg("slam").arg(&bag).arg("--out").arg(&out));
+        assert_eq!(
+            closures(&out),
+            expected_closures,
+            "{storage} {extra:?}: the closures the log's own mapping accepted"
         );
         let got = trajectory(&out);
         assert_eq!(got.len(), expected.len(), "{storage}: one pose per scan");

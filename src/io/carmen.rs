@@ -14,10 +14,17 @@ use crate::pose::{Pose2, pose};
 use std::io::BufRead;
 use std::path::Path;
 
+/// The maximum range of a FLASER line's laser, which the line does not give (m): a SICK LMS
+/// writes 81.83 m for a beam that met nothing.
+pub const FLASER_MAX_RANGE_M: f32 = 81.8;
+
 /// How far a laser line's time may go back before the log is refused (s).
 pub const TIME_JITTER_S: f64 = 1.0;
 
-/// A laser scan of the log.
+/// A laser scan of the log. Its beam geometry and ranges are single precision, as a ROS
+/// `LaserScan` carries them: a log and the same log recorded as a bag are then one input bit for
+/// bit, and no closure decision of the SLAM can tip on the difference. Logs write ranges to the
+/// millimetre and angles to six digits at most, which single precision holds.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CarmenScan {
     /// Line number in the log (from 1).
@@ -27,11 +34,11 @@ pub struct CarmenScan {
     /// The laser's pose as logged.
     pub laser_pose: Pose2,
     /// Bearing of the first beam (rad).
-    pub first_bearing: f64,
+    pub first_bearing: f32,
     /// Angle between beams (rad).
-    pub increment: f64,
+    pub increment: f32,
     /// The sensor's maximum range, when the line gives it (ROBOTLASER1).
-    pub max_range: Option<f64>,
+    pub max_range: Option<f32>,
     /// Ranges (m).
     pub ranges: Vec<f32>,
 }
@@ -130,12 +137,12 @@ pub fn parse_within(path: &Path, input: impl BufRead, max_line_bytes: usize) -> 
                         p + 9
                     )));
                 }
-                let increment = std::f64::consts::PI / beams as f64;
+                let increment = (std::f64::consts::PI / beams as f64) as f32;
                 Some(CarmenScan {
                     line: n,
                     time: num(p + 6, "ipc_timestamp")?,
                     laser_pose: pose(num(p, "x")?, num(p + 1, "y")?, num(p + 2, "theta")?),
-                    first_bearing: -std::f64::consts::FRAC_PI_2,
+                    first_bearing: -std::f32::consts::FRAC_PI_2,
                     increment,
                     max_range: None,
                     ranges: ranges(2, beams)?,
@@ -163,9 +170,9 @@ pub fn parse_within(path: &Path, input: impl BufRead, max_line_bytes: usize) -> 
                         num(p + 1, "laser y")?,
                         num(p + 2, "laser theta")?,
                     ),
-                    first_bearing: num(2, "start angle")?,
-                    increment: num(4, "angular resolution")?,
-                    max_range: Some(num(5, "maximum range")?),
+                    first_bearing: num(2, "start angle")? as f32,
+                    increment: num(4, "angular resolution")? as f32,
+                    max_range: Some(num(5, "maximum range")? as f32),
                     ranges: ranges(9, beams)?,
                 })
             }
@@ -223,7 +230,7 @@ mod tests {
         let f = &log.scans[0];
         assert_eq!(f.ranges, vec![1.0, 2.0, 3.0, 81.83]);
         assert_eq!(f.time, 1.5);
-        assert!((f.increment - std::f64::consts::PI / 4.0).abs() < 1e-12);
+        assert_eq!(f.increment, std::f32::consts::FRAC_PI_4);
         let r = &log.scans[1];
         assert_eq!(
             (r.first_bearing, r.increment, r.max_range),
