@@ -144,6 +144,7 @@ fn recording(c: &mut Criterion) {
                     duration: None,
                     progress: false,
                     bag: bag.clone(),
+                    ros2: None,
                 };
                 black_box(mrmap::run::run(scenario, &opts).unwrap())
             })

@@ -24,6 +24,7 @@ fn robot_maps(
         duration,
         progress: false,
         bag: None,
+        ros2: None,
     };
     let s = builtin::builtin(scenario).unwrap().unwrap();
     let report = run(s, &opts).unwrap();

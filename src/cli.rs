@@ -40,6 +40,14 @@ pub enum Command {
     EvaluateMerge(EvaluateMergeArgs),
     /// Align and merge map_server maps (YAML + PGM/PNG) into one, in the first map's frame.
     Merge(MergeArgs),
+    /// A live map-merge node on ROS 2 (DDS): subscribes to each robot's `/<robot>/map`,
+    /// publishes the merged `/map` and each robot's map frame on `/tf` (needs a build with
+    /// `--features ros2`).
+    MergeNode(MergeNodeArgs),
+    /// One robot's SLAM as a ROS 2 node: maps `/<robot>/scan` with `/<robot>/odom` and
+    /// publishes `/<robot>/map` (the process `mrmap run --ros2 --robot-process` leaves the
+    /// robots' thinking to; needs a build with `--features ros2`).
+    Robot(RobotArgs),
 }
 
 /// Fusion rules on the command line.
@@ -77,6 +85,22 @@ pub struct RunArgs {
     /// that rviz2, Foxglove and `ros2 bag play` open.
     #[arg(long, value_name = "BAG.mcap")]
     pub bag: Option<PathBuf>,
+    /// Also publish the run live on ROS 2 (DDS), as it happens: the topics `--bag` records
+    /// (needs a build with `--features ros2`).
+    #[arg(long)]
+    pub ros2: bool,
+    /// With --ros2: the DDS domain (ROS_DOMAIN_ID; default that variable, else 0).
+    #[arg(long, requires = "ros2")]
+    pub domain: Option<u16>,
+    /// With --ros2: simulated seconds per wall-clock second (1: real time; 0: as fast as it
+    /// goes).
+    #[arg(long, requires = "ros2", default_value_t = 1.0)]
+    pub pace: f64,
+    /// With --ros2: the robots' SLAM runs elsewhere, one `mrmap robot` process each; this run
+    /// only simulates and publishes their sensors (and writes the truth, trajectories and scan
+    /// log).
+    #[arg(long, requires = "ros2")]
+    pub robot_process: bool,
 }
 
 /// The arguments of `mrmap view`.
@@ -274,4 +298,85 @@ pub struct MergeArgs {
     /// engine before it, for comparison).
     #[arg(long)]
     pub rigid: bool,
+}
+
+/// The arguments of `mrmap merge-node` (the rates as m-explore's `map_merge` names them).
+#[derive(Debug, clap::Args)]
+pub struct MergeNodeArgs {
+    /// The robots whose `/<robot>/map` to merge, comma-separated; the first's map frame is the
+    /// global frame `map`.
+    #[arg(long, value_delimiter = ',', conflicts_with = "discover")]
+    pub robots: Option<Vec<String>>,
+    /// Merge every `*/map` topic that discovery finds (the default without --robots).
+    #[arg(long)]
+    pub discover: bool,
+    /// How often the merged map is published (Hz; `merging_rate`).
+    #[arg(long, default_value_t = 4.0)]
+    pub rate: f64,
+    /// How often changed maps are aligned again (Hz; `estimation_rate`).
+    #[arg(long, default_value_t = 0.5)]
+    pub estimation_rate: f64,
+    /// How often topics are discovered (Hz; `discovery_rate`).
+    #[arg(long, default_value_t = 0.05)]
+    pub discovery_rate: f64,
+    /// Cell size of the merged map (m); default the finest input's.
+    #[arg(long)]
+    pub resolution: Option<f64>,
+    /// How overlapping cells combine.
+    #[arg(long, value_enum, default_value_t = Rule::Max)]
+    pub rule: Rule,
+    /// The DDS domain (ROS_DOMAIN_ID; default that variable, else 0).
+    #[arg(long)]
+    pub domain: Option<u16>,
+    /// ROBOT=x,y,theta: the pose of ROBOT's map frame in a common frame `world` (m, m, rad;
+    /// `known_init_poses`). Given for every robot, or for none. Repeatable.
+    #[arg(long, allow_hyphen_values = true)]
+    pub init_pose: Vec<String>,
+    /// Drop maps larger than this many cells.
+    #[arg(long, default_value_t = mrmap::merge::command::DEFAULT_MAX_CELLS)]
+    pub max_cells: usize,
+    /// Stop after this many seconds (default: run until killed).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// A second distinct valid transform scoring at least this share of the best makes a pair
+    /// ambiguous (not merged). In (0, 1].
+    #[arg(long, default_value_t = mrmap::merge::AlignOptions::default().ambiguity_ratio)]
+    pub ambiguity_ratio: f64,
+    /// When the node stops (--duration): write the last merged map here (`map.yaml`, and
+    /// `frames.json` with each robot's map frame in the global frame).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// The arguments of `mrmap robot`.
+#[derive(Debug, clap::Args)]
+pub struct RobotArgs {
+    /// The robot's name: it reads `/<name>/scan` and `/<name>/odom`, publishes `/<name>/map`.
+    #[arg(long)]
+    pub name: String,
+    /// The scenario this robot is in: its lidar's mounting and its SLAM settings are taken from
+    /// its entry (without it: the log defaults, and the mounting from `/tf_static`).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// The DDS domain (ROS_DOMAIN_ID; default that variable, else 0).
+    #[arg(long)]
+    pub domain: Option<u16>,
+    /// Map publications per second of the scans' time.
+    #[arg(long, default_value_t = 1.0)]
+    pub map_rate: f64,
+    /// The run is over once no scan has come for this many seconds (after the first).
+    #[arg(long, default_value_t = 5.0)]
+    pub idle: f64,
+    /// Stop after this many seconds in any case.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Cell size of the map (m); default the scenario's, else 0.05.
+    #[arg(long)]
+    pub resolution: Option<f64>,
+    /// Map without closing loops.
+    #[arg(long)]
+    pub no_loop_closure: bool,
+    /// Write the final map (`map.yaml`), `trajectory.csv` and `robot.json` here.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
 }

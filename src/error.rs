@@ -22,6 +22,9 @@ pub enum Error {
         /// The underlying I/O error.
         source: std::io::Error,
     },
+    /// The middleware (DDS) failed: a participant, a topic or a write.
+    #[error("{0}")]
+    Middleware(String),
 }
 
 impl Error {

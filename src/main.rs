@@ -58,6 +58,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 duration: None,
                 progress: true,
                 bag: None,
+                ros2: None,
             };
             print_run(&run(scenario, &opts)?, &opts.out);
             Ok(ExitCode::SUCCESS)
@@ -82,6 +83,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Some(Command::Merge(args)) => merge_command(args),
         Some(Command::Score(args)) => score_command(args),
         Some(Command::EvaluateMerge(args)) => evaluate_merge_command(args),
+        Some(Command::MergeNode(args)) => merge_node_command(args),
+        Some(Command::Robot(args)) => robot_command(args),
     }
 }
 
@@ -94,6 +97,10 @@ fn run_command(args: RunArgs) -> anyhow::Result<ExitCode> {
         quiet,
         sidecar,
         bag,
+        ros2,
+        domain,
+        pace,
+        robot_process,
     } = args;
     let scenario = resolve_telling(&scenario, sidecar.as_deref())?;
     let opts = RunOptions {
@@ -102,7 +109,28 @@ fn run_command(args: RunArgs) -> anyhow::Result<ExitCode> {
         duration,
         progress: !quiet,
         bag,
+        ros2: ros2
+            .then(|| {
+                Ok::<_, mrmap::Error>(mrmap::run::LiveTopics {
+                    domain: ros_domain(domain)?,
+                    pace,
+                })
+            })
+            .transpose()?,
     };
+    if let (true, Some(live)) = (robot_process, opts.ros2) {
+        let report = mrmap::run::robots_elsewhere::run(scenario, &opts, live)?;
+        println!(
+            "published {} s of {} ({} steps) on ROS 2 domain {} for {} robot process(es); wrote {}",
+            report.sim_seconds,
+            report.scenario,
+            report.steps,
+            live.domain,
+            report.robots.len(),
+            opts.out.display()
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
     print_run(&run(scenario, &opts)?, &opts.out);
     Ok(ExitCode::SUCCESS)
 }
@@ -344,6 +372,147 @@ fn merge_command(args: MergeArgs) -> anyhow::Result<ExitCode> {
     } else {
         ExitCode::from(3)
     })
+}
+
+/// The DDS domain: the flag's, else ROS_DOMAIN_ID's, else 0.
+fn ros_domain(flag: Option<u16>) -> mrmap::Result<u16> {
+    match (flag, std::env::var("ROS_DOMAIN_ID")) {
+        (Some(d), _) => Ok(d),
+        (None, Ok(v)) => v.trim().parse().map_err(|_| {
+            mrmap::Error::bad_input("ROS_DOMAIN_ID", format!("`{v}` is not a domain number"))
+        }),
+        (None, Err(_)) => Ok(0),
+    }
+}
+
+#[cfg(feature = "ros2")]
+fn merge_node_command(args: cli::MergeNodeArgs) -> anyhow::Result<ExitCode> {
+    use mrmap::merge::FusionRule;
+    use mrmap::ros2::merge_node::{NodeOptions, run};
+    let cli::MergeNodeArgs {
+        robots,
+        discover: _,
+        rate,
+        estimation_rate,
+        discovery_rate,
+        resolution,
+        rule,
+        domain,
+        init_pose,
+        max_cells,
+        duration,
+        ambiguity_ratio,
+        out,
+    } = args;
+    let domain = ros_domain(domain)?;
+    let mut initial_poses = std::collections::BTreeMap::new();
+    for spec in &init_pose {
+        let Some((robot, at)) = spec.split_once('=') else {
+            return Err(mrmap::Error::bad_input(
+                "--init-pose",
+                format!("`{spec}`: expected ROBOT=x,y,theta"),
+            )
+            .into());
+        };
+        let at = mrmap::score::command::parse_pose(at)
+            .map_err(|e| mrmap::Error::bad_input("--init-pose", format!("`{spec}`: {e}")))?;
+        initial_poses.insert(robot.to_string(), at);
+    }
+    run(NodeOptions {
+        robots,
+        merging_rate: rate,
+        estimation_rate,
+        discovery_rate,
+        resolution,
+        rule: match rule {
+            cli::Rule::Max => FusionRule::Max,
+            cli::Rule::Logodds => FusionRule::LogOdds,
+        },
+        domain,
+        initial_poses,
+        max_cells,
+        duration,
+        align: mrmap::merge::command::align_options(ambiguity_ratio, false)?,
+        temporal: Default::default(),
+        out,
+    })?;
+    Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(feature = "ros2")]
+fn robot_command(args: cli::RobotArgs) -> anyhow::Result<ExitCode> {
+    use mrmap::ros2::robot_node::{RobotOptions, run};
+    let cli::RobotArgs {
+        name,
+        scenario,
+        domain,
+        map_rate,
+        idle,
+        duration,
+        resolution,
+        no_loop_closure,
+        out,
+    } = args;
+    let (mut slam, mount) = match &scenario {
+        Some(path) => {
+            let scenario = resolve_telling(path, None)?;
+            let Some(spec) = scenario.robots.iter().find(|r| r.name == name) else {
+                let names: Vec<&str> = scenario.robots.iter().map(|r| r.name.as_str()).collect();
+                return Err(mrmap::Error::bad_input(
+                    path,
+                    format!("no robot `{name}` (it has {})", names.join(", ")),
+                )
+                .into());
+            };
+            (
+                SlamOptions::from_spec(&spec.slam),
+                Some(spec.lidar.mount_pose()),
+            )
+        }
+        None => (SlamOptions::for_logs(), None),
+    };
+    if let Some(r) = resolution {
+        if !(r.is_finite() && r >= 0.001) {
+            return Err(mrmap::Error::bad_input(
+                "--resolution",
+                format!("must be at least 0.001 m, found {r}"),
+            )
+            .into());
+        }
+        slam.resolution = r;
+    }
+    if no_loop_closure {
+        slam.loop_closure = None;
+    }
+    run(RobotOptions {
+        name,
+        domain: ros_domain(domain)?,
+        slam,
+        mount,
+        map_period: 1.0 / map_rate,
+        idle,
+        duration,
+        out,
+    })?;
+    Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(not(feature = "ros2"))]
+fn robot_command(_: cli::RobotArgs) -> anyhow::Result<ExitCode> {
+    Err(mrmap::Error::bad_input(
+        "robot",
+        "this mrmap was built without ROS 2 live: cargo build --release --features ros2",
+    )
+    .into())
+}
+
+#[cfg(not(feature = "ros2"))]
+fn merge_node_command(_: cli::MergeNodeArgs) -> anyhow::Result<ExitCode> {
+    Err(mrmap::Error::bad_input(
+        "merge-node",
+        "this mrmap was built without ROS 2 live: cargo build --release --features ros2",
+    )
+    .into())
 }
 
 /// The scenario named on the command line, its warnings told on stderr.

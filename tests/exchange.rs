@@ -21,6 +21,7 @@ fn run_builtin(name: &str, out: &Path, duration: Option<f64>) -> Report {
             duration,
             progress: false,
             bag: None,
+            ros2: None,
         },
     )
     .unwrap()
@@ -180,6 +181,7 @@ fn teammate_in_map(scenario: Scenario, radius: f64) -> (usize, u64) {
             duration: Some(40.0),
             progress: false,
             bag: None,
+            ros2: None,
         },
     )
     .unwrap();

@@ -24,6 +24,7 @@ fn classroom_three_robots_track_their_poses_and_map_the_walls() {
             duration: None,
             progress: false,
             bag: None,
+            ros2: None,
         };
         let report = run(scenario, &opts).unwrap();
         for r in &report.robots {

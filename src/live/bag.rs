@@ -10,7 +10,7 @@
 use super::Step;
 use crate::error::Result;
 use crate::exchange::{Event, Exchange};
-use crate::grid::{MapServerMap, OccupancyGrid};
+use crate::grid::OccupancyGrid;
 use crate::pose::Pose2;
 use crate::robot::RobotAgent;
 use crate::ros2::bag_writer::MessageSink;
@@ -33,43 +33,34 @@ pub struct SessionBag<S> {
     events_seen: usize,
 }
 
-fn transform(ns: u64, parent: &str, child: &str, pose: &Pose2) -> TransformStamped {
-    TransformStamped {
-        header: Header::at(ns, parent),
-        child_frame_id: child.into(),
-        transform: Pose3::from_planar(pose),
-    }
-}
-
-/// A map as `nav_msgs/OccupancyGrid`: the same ternary cells as its map_server file.
-pub fn grid_message(map: &OccupancyGrid, ns: u64, frame: &str) -> OccupancyGridMsg {
-    let m = MapServerMap::from_occupancy(map);
-    let g = m.geometry;
-    OccupancyGridMsg {
-        header: Header::at(ns, frame),
-        map_load_time: Time::from_nanos(ns),
-        resolution: g.resolution() as f32,
-        width: g.width() as u32,
-        height: g.height() as u32,
-        origin: Pose3::from_planar(g.origin()),
-        data: m.cells,
-    }
-}
-
 impl<S: MessageSink> SessionBag<S> {
     /// Starts recording into `writer`, with the static transforms known before the run.
     pub fn new(mut writer: S, scenario: &Scenario, starts: &[Pose2]) -> Result<Self> {
         let names: Vec<String> = scenario.robots.iter().map(|r| r.name.clone()).collect();
         let lidars: Vec<LidarSpec> = scenario.robots.iter().map(|r| r.lidar).collect();
+        for name in &names {
+            writer.declare::<LaserScan>(&format!("/{name}/scan"), Qos::Sensor)?;
+            writer.declare::<Odometry>(&format!("/{name}/odom"), Qos::Reliable)?;
+            writer.declare::<Odometry>(&format!("/{name}/ground_truth"), Qos::Reliable)?;
+            writer.declare::<OccupancyGridMsg>(&format!("/{name}/map"), Qos::Latched)?;
+        }
+        writer.declare::<TfMessage>("/tf", Qos::Reliable)?;
+        writer.declare::<Clock>("/clock", Qos::Reliable)?;
+        writer.declare::<OccupancyGridMsg>("/map", Qos::Latched)?;
         let mut statics = Vec::new();
         for (i, name) in names.iter().enumerate() {
-            statics.push(transform(
+            statics.push(TransformStamped::planar(
                 0,
                 &format!("{name}/base_link"),
                 &format!("{name}/laser"),
                 &lidars[i].mount_pose(),
             ));
-            statics.push(transform(0, "world", &format!("{name}/map"), &starts[i]));
+            statics.push(TransformStamped::planar(
+                0,
+                "world",
+                &format!("{name}/map"),
+                &starts[i],
+            ));
         }
         writer.put(
             "/tf_static",
@@ -88,6 +79,11 @@ impl<S: MessageSink> SessionBag<S> {
         })
     }
 
+    /// Where the messages go.
+    pub fn sink(&self) -> &S {
+        &self.writer
+    }
+
     /// Records one simulation step that ended at `time`: its scans, the odometry and truth at
     /// them, the SLAM's correction, the maps sent, the clock.
     pub fn step(
@@ -97,6 +93,45 @@ impl<S: MessageSink> SessionBag<S> {
         robots: &[RobotAgent],
         exchange: &Exchange,
     ) -> Result<()> {
+        self.sensors(done, Some(robots))?;
+        let events = exchange.events();
+        for e in &events[self.events_seen.min(events.len())..] {
+            if let Event::Send { from, time, .. } = e
+                && let Some(i) = self.names.iter().position(|n| n == from)
+                && let Some(map) = robots[i].slam().map()
+            {
+                let ns = nanos_of_seconds(*time);
+                let msg = OccupancyGridMsg::of_map(map, ns, &format!("{from}/map"));
+                self.writer
+                    .put(&format!("/{from}/map"), Qos::Latched, ns, &msg)?;
+            }
+        }
+        self.events_seen = events.len();
+        self.clock(time)
+    }
+
+    /// Records one step of a simulation whose robots think elsewhere (`mrmap robot`): only what
+    /// their sensors and the truth give, and the clock.
+    pub fn sensor_step(&mut self, time: f64, done: &Step) -> Result<()> {
+        self.sensors(done, None)?;
+        self.clock(time)
+    }
+
+    fn clock(&mut self, time: f64) -> Result<()> {
+        let ns = nanos_of_seconds(time);
+        self.writer.put(
+            "/clock",
+            Qos::Reliable,
+            ns,
+            &Clock {
+                clock: Time::from_nanos(ns),
+            },
+        )
+    }
+
+    /// The step's scans with the odometry and truth at them; with the robots' software, each
+    /// one's SLAM correction on `/tf`.
+    fn sensors(&mut self, done: &Step, robots: Option<&[RobotAgent]>) -> Result<()> {
         for reading in &done.readings {
             let i = reading.robot;
             let name = &self.names[i];
@@ -145,12 +180,17 @@ impl<S: MessageSink> SessionBag<S> {
                     ..Odometry::default()
                 },
             )?;
-            let mut transforms = vec![transform(ns, &odom_frame, &base, &reading.odometry)];
-            if let Some(estimate) = robots[i].trajectory().last()
+            let mut transforms = vec![TransformStamped::planar(
+                ns,
+                &odom_frame,
+                &base,
+                &reading.odometry,
+            )];
+            if let Some(estimate) = robots.and_then(|r| r[i].trajectory().last())
                 && estimate.time == reading.time
             {
                 let map_to_odom = estimate.pose * reading.odometry.inverse();
-                transforms.push(transform(
+                transforms.push(TransformStamped::planar(
                     ns,
                     &format!("{name}/map"),
                     &odom_frame,
@@ -160,28 +200,7 @@ impl<S: MessageSink> SessionBag<S> {
             self.writer
                 .put("/tf", Qos::Reliable, ns, &TfMessage { transforms })?;
         }
-        let events = exchange.events();
-        for e in &events[self.events_seen.min(events.len())..] {
-            if let Event::Send { from, time, .. } = e
-                && let Some(i) = self.names.iter().position(|n| n == from)
-                && let Some(map) = robots[i].slam().map()
-            {
-                let ns = nanos_of_seconds(*time);
-                let msg = grid_message(map, ns, &format!("{from}/map"));
-                self.writer
-                    .put(&format!("/{from}/map"), Qos::Latched, ns, &msg)?;
-            }
-        }
-        self.events_seen = events.len();
-        let ns = nanos_of_seconds(time);
-        self.writer.put(
-            "/clock",
-            Qos::Reliable,
-            ns,
-            &Clock {
-                clock: Time::from_nanos(ns),
-            },
-        )
+        Ok(())
     }
 
     /// Adds each robot's final map and the global map (in the frame of robot `global.1`, whose
@@ -195,7 +214,7 @@ impl<S: MessageSink> SessionBag<S> {
         let ns = nanos_of_seconds(time);
         for (name, map) in self.names.iter().zip(robot_maps) {
             if let Some(map) = map {
-                let msg = grid_message(map, ns, &format!("{name}/map"));
+                let msg = OccupancyGridMsg::of_map(map, ns, &format!("{name}/map"));
                 self.writer
                     .put(&format!("/{name}/map"), Qos::Latched, ns, &msg)?;
             }
@@ -203,11 +222,20 @@ impl<S: MessageSink> SessionBag<S> {
         if let Some((map, frame_of)) = global {
             let frame = format!("{}/map", self.names[frame_of]);
             let mut transforms = std::mem::take(&mut self.statics);
-            transforms.push(transform(ns, &frame, "map", &Pose2::identity()));
+            transforms.push(TransformStamped::planar(
+                ns,
+                &frame,
+                "map",
+                &Pose2::identity(),
+            ));
             self.writer
                 .put("/tf_static", Qos::Latched, ns, &TfMessage { transforms })?;
-            self.writer
-                .put("/map", Qos::Latched, ns, &grid_message(map, ns, "map"))?;
+            self.writer.put(
+                "/map",
+                Qos::Latched,
+                ns,
+                &OccupancyGridMsg::of_map(map, ns, "map"),
+            )?;
         }
         Ok(self.writer)
     }

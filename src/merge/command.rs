@@ -165,11 +165,18 @@ pub fn load_input(path: &Path, max_cells: usize) -> Result<OccupancyGrid> {
         }
         None => MapServerMap::load_within(path, max_cells)?,
     };
+    alignable(map).map_err(|why| Error::bad_input(path, why))
+}
+
+/// `map` as a grid the engine can align, or why it cannot be: too small, all unknown, or without
+/// a wall.
+pub fn alignable(map: MapServerMap) -> std::result::Result<OccupancyGrid, String> {
     let g = map.geometry;
     if g.width() < 8 || g.height() < 8 {
-        return Err(Error::bad_input(
-            path,
-            format!("{} × {} cells is too small to align", g.width(), g.height()),
+        return Err(format!(
+            "{} × {} cells is too small to align",
+            g.width(),
+            g.height()
         ));
     }
     let grid = map.to_occupancy();
@@ -185,16 +192,10 @@ pub fn load_input(path: &Path, max_cells: usize) -> Result<OccupancyGrid> {
         }
     }
     if known == 0 {
-        return Err(Error::bad_input(
-            path,
-            "every cell is unknown: nothing to merge",
-        ));
+        return Err("every cell is unknown: nothing to merge".into());
     }
     if occupied == 0 {
-        return Err(Error::bad_input(
-            path,
-            "no occupied cell: a map without walls cannot be aligned",
-        ));
+        return Err("no occupied cell: a map without walls cannot be aligned".into());
     }
     Ok(grid)
 }

@@ -60,26 +60,36 @@ pub fn last_map(
     };
     let m = OccupancyGridMsg::from_cdr(&bytes)
         .map_err(|e| bad(format!("its last message is not an OccupancyGrid: {e}")))?;
+    map_of_message(m, max_cells).map_err(bad)
+}
+
+/// An OccupancyGrid message as a map_server map, or why it is not a map: more than `max_cells`
+/// cells, cells that do not fill its width × height, a value outside −1 and 0–100, a resolution
+/// or size that makes no grid.
+pub fn map_of_message(
+    m: OccupancyGridMsg,
+    max_cells: usize,
+) -> std::result::Result<MapServerMap, String> {
     let (w, h) = (m.width as usize, m.height as usize);
     if w.saturating_mul(h) > max_cells {
-        return Err(bad(format!(
+        return Err(format!(
             "{w} × {h} cells: more than the {max_cells} allowed (--max-cells)"
-        )));
+        ));
     }
     if m.data.len() != w * h {
-        return Err(bad(format!("{} cells for a {w} × {h} map", m.data.len())));
+        return Err(format!("{} cells for a {w} × {h} map", m.data.len()));
     }
     if let Some(v) = m.data.iter().find(|&&v| !(-1..=100).contains(&v)) {
-        return Err(bad(format!("cell value {v}: occupancy is −1 or 0 to 100")));
+        return Err(format!("cell value {v}: occupancy is −1 or 0 to 100"));
     }
     // The message holds a float32: read it as the decimal it was written from (0.05, not
     // 0.0500000007), which is what the map's author chose.
     let resolution: f64 = m.resolution.to_string().parse().unwrap_or(f64::NAN);
     let geometry = GridGeometry::new(resolution, m.origin.planar(), w, h).ok_or_else(|| {
-        bad(format!(
+        format!(
             "resolution {} and size {w} × {h} make no grid",
             m.resolution
-        ))
+        )
     })?;
     Ok(MapServerMap::trinary(geometry, m.data))
 }

@@ -53,12 +53,14 @@ pub struct BagScans {
 
 /// A pose at a time, for interpolation.
 #[derive(Debug, Clone, Copy)]
-struct Stamped {
-    time: f64,
-    pose: Pose2,
+pub(crate) struct Stamped {
+    pub(crate) time: f64,
+    pub(crate) pose: Pose2,
 }
 
-fn interpolate(track: &[Stamped], t: f64) -> Option<Pose2> {
+/// The pose of `track` (sorted by time) at `t`, interpolated between the samples around it;
+/// `None` outside the track.
+pub(crate) fn interpolate(track: &[Stamped], t: f64) -> Option<Pose2> {
     let k = track.partition_point(|s| s.time < t);
     if k < track.len() && track[k].time == t {
         return Some(track[k].pose);

@@ -60,6 +60,12 @@ impl MessageKind {
 
 /// Where recorded messages go: a bag being written, or a journal kept in memory.
 pub trait MessageSink {
+    /// Announces that `M` messages will come on `topic`, before the first does: a live sink
+    /// makes its writer then, so subscribers have found it by the time messages flow.
+    fn declare<M: RosMessage>(&mut self, _topic: &str, _qos: Qos) -> Result<()> {
+        Ok(())
+    }
+
     /// Takes `message` on `topic` at `log_time_ns`.
     fn put<M: RosMessage>(
         &mut self,

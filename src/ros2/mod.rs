@@ -1,12 +1,19 @@
 //! ROS 2 interop without a ROS installation: CDR, the messages mrmap reads and writes, and
-//! rosbag2 bags in (MCAP and SQLite3) and out (MCAP).
+//! rosbag2 bags in (MCAP and SQLite3) and out (MCAP); with the `ros2` feature, topics live over
+//! DDS and the map-merge node.
 
 pub mod bag;
 pub mod bag_maps;
 pub mod bag_scans;
 pub mod bag_writer;
 pub mod cdr;
+#[cfg(feature = "ros2")]
+pub mod merge_node;
 pub mod msgs;
+#[cfg(feature = "ros2")]
+pub mod robot_node;
+#[cfg(feature = "ros2")]
+pub mod wire;
 
 pub use bag::{Bag, Topic, is_bag};
 pub use bag_scans::{BagScans, BagTopics, OdometrySource, read_scans};

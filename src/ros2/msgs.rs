@@ -4,10 +4,11 @@
 //! without a ROS workspace.
 
 use super::cdr::{CdrError, CdrReader, CdrWriter};
+use crate::grid::{MapServerMap, OccupancyGrid};
 use crate::pose::{Pose2, pose, xy_theta};
 
 /// A message type mrmap can serialise.
-pub trait RosMessage: Sized {
+pub trait RosMessage: Sized + 'static {
     /// The type's full name, `package/msg/Type`.
     const TYPE: &'static str;
     /// The `ros2msg` definition, dependencies included.
@@ -345,6 +346,17 @@ pub struct TransformStamped {
     pub transform: Pose3,
 }
 
+impl TransformStamped {
+    /// The planar `pose` of frame `child` in frame `parent`, stamped `ns`.
+    pub fn planar(ns: u64, parent: &str, child: &str, pose: &Pose2) -> Self {
+        Self {
+            header: Header::at(ns, parent),
+            child_frame_id: child.into(),
+            transform: Pose3::from_planar(pose),
+        }
+    }
+}
+
 /// `tf2_msgs/msg/TFMessage`.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct TfMessage {
@@ -418,6 +430,23 @@ pub struct OccupancyGridMsg {
     pub origin: Pose3,
     /// The cells.
     pub data: Vec<i8>,
+}
+
+impl OccupancyGridMsg {
+    /// `map` in frame `frame`, stamped `ns`: the same ternary cells as its map_server file.
+    pub fn of_map(map: &OccupancyGrid, ns: u64, frame: &str) -> Self {
+        let m = MapServerMap::from_occupancy(map);
+        let g = m.geometry;
+        Self {
+            header: Header::at(ns, frame),
+            map_load_time: Time::from_nanos(ns),
+            resolution: g.resolution() as f32,
+            width: g.width() as u32,
+            height: g.height() as u32,
+            origin: Pose3::from_planar(g.origin()),
+            data: m.cells,
+        }
+    }
 }
 
 impl RosMessage for OccupancyGridMsg {

@@ -6,6 +6,7 @@ mod global;
 mod plots;
 mod record;
 mod report;
+pub mod robots_elsewhere;
 
 pub use report::{
     ExchangeReport, GlobalReport, JsonPose, MergeLine, MergeOverTime, MergedMapReport, Report,
@@ -44,6 +45,103 @@ pub struct RunOptions {
     pub progress: bool,
     /// Also record the run as a rosbag2 MCAP bag here.
     pub bag: Option<PathBuf>,
+    /// Also publish the run live on ROS 2 (DDS): the bag's topics, as they happen.
+    pub ros2: Option<LiveTopics>,
+}
+
+/// Where and how fast a run is published live on ROS 2.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LiveTopics {
+    /// The DDS domain (ROS_DOMAIN_ID).
+    pub domain: u16,
+    /// Simulated seconds per wall-clock second (1: real time); 0: as fast as the run goes.
+    pub pace: f64,
+}
+
+#[cfg(feature = "ros2")]
+type LiveSink = crate::ros2::wire::WireSink;
+
+/// Stands for the live sink in a build without it: never made.
+#[cfg(not(feature = "ros2"))]
+enum LiveSink {}
+
+#[cfg(not(feature = "ros2"))]
+impl crate::ros2::bag_writer::MessageSink for LiveSink {
+    fn put<M: crate::ros2::RosMessage>(
+        &mut self,
+        _: &str,
+        _: crate::ros2::Qos,
+        _: u64,
+        _: &M,
+    ) -> Result<()> {
+        match *self {}
+    }
+}
+
+/// Lets the subscribers take the run's last messages before the process, and its writers, go.
+fn finish_live(sink: LiveSink) {
+    #[cfg(feature = "ros2")]
+    if !sink.flush(std::time::Duration::from_secs(2)) {
+        eprintln!("mrmap: not every ROS 2 subscriber acknowledged the run's last messages");
+    }
+    #[cfg(not(feature = "ros2"))]
+    match sink {}
+}
+
+/// The session published live, when `live` asks for it.
+fn live_session(
+    live: Option<LiveTopics>,
+    scenario: &Scenario,
+    starts: &[Pose2],
+) -> Result<Option<SessionBag<LiveSink>>> {
+    live.map(|live| wire_session(live, scenario, starts))
+        .transpose()
+}
+
+/// Holds the run back until simulated time `sim_time` is due at `pace` (0: never waits), so
+/// subscribers see it unfold as a robot's would.
+fn pace_to(pace: f64, sim_time: f64, started: Instant) {
+    if pace > 0.0 {
+        let due = std::time::Duration::from_secs_f64(sim_time / pace);
+        if let Some(wait) = due.checked_sub(started.elapsed()) {
+            std::thread::sleep(wait);
+        }
+    }
+}
+
+/// The session published live on `live`'s domain.
+fn wire_session(
+    live: LiveTopics,
+    scenario: &Scenario,
+    starts: &[Pose2],
+) -> Result<SessionBag<LiveSink>> {
+    if !(live.pace.is_finite() && live.pace >= 0.0) {
+        return Err(Error::bad_input(
+            "--pace",
+            format!("must be a non-negative number, found {}", live.pace),
+        ));
+    }
+    #[cfg(feature = "ros2")]
+    {
+        use std::time::Duration;
+        let sink = crate::ros2::wire::WireSink::join(live.domain)
+            .map_err(|e| Error::Middleware(e.to_string()))?;
+        let session = SessionBag::new(sink, scenario, starts)?;
+        // The subscribers already listening get the run from its first step, not from whenever
+        // discovery happens to match them; with none, this costs half a second.
+        session
+            .sink()
+            .settle(Duration::from_millis(500), Duration::from_secs(3));
+        Ok(session)
+    }
+    #[cfg(not(feature = "ros2"))]
+    {
+        let _ = (scenario, starts);
+        Err(Error::bad_input(
+            "--ros2",
+            "this mrmap was built without ROS 2 live: cargo build --release --features ros2",
+        ))
+    }
 }
 
 /// Runs `scenario` to its end and writes its outputs; returns the report.
@@ -87,6 +185,8 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         )?),
         None => None,
     };
+    let mut live = live_session(opts.ros2, &scenario, &starts)?;
+    let pace = opts.ros2.map_or(0.0, |l| l.pace);
     let mut seen = AtScans::new(names.len());
     let bar = progress_bar(opts.progress, total_steps);
     let started = Instant::now();
@@ -103,14 +203,14 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         for p in &done.published {
             recorder.record(&session.exchange().merger_name(p.by), p)?;
         }
+        let (time, robots, exchange) = (session.sim().time(), session.robots(), session.exchange());
         if let Some(bag) = bag.as_mut() {
-            bag.step(
-                session.sim().time(),
-                &done,
-                session.robots(),
-                session.exchange(),
-            )?;
+            bag.step(time, &done, robots, exchange)?;
         }
+        if let Some(live) = live.as_mut() {
+            live.step(time, &done, robots, exchange)?;
+        }
+        pace_to(pace, session.sim().time(), started);
         if step % 64 == 0 {
             bar.set_position(step);
         }
@@ -194,10 +294,14 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         exchange: exchange_report,
     };
     write_json(&staged.path("report.json")?, &report)?;
+    let maps: Vec<Option<&OccupancyGrid>> = robot_maps.iter().map(Some).collect();
     if let Some(bag) = bag {
-        let maps: Vec<Option<&OccupancyGrid>> = robot_maps.iter().map(Some).collect();
         bag.close(sim_seconds, &maps, Some((&global_map, global_frame)))?
             .finish()?;
+    }
+    if let Some(live) = live {
+        let sink = live.close(sim_seconds, &maps, Some((&global_map, global_frame)))?;
+        finish_live(sink);
     }
     staged.commit()?;
     Ok(report)

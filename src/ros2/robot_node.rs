@@ -1,0 +1,493 @@
+//! `mrmap robot`: one robot's SLAM as a process of its own on ROS 2's middleware. It takes the
+//! robot's `/<robot>/scan` and `/<robot>/odom` (from `mrmap run --ros2 --robot-process`, or from
+//! a real robot's drivers), pairs each scan with the odometry at its stamp, maps with the
+//! project's SLAM, and publishes `/<robot>/map` (reliable, transient-local, as map_server does)
+//! and, on `/tf`, `<robot>/map` → `<robot>/odom`.
+//!
+//! The map frame is the odometry frame, as in the simulator's robots: a robot's SLAM starts
+//! where its odometry does. The laser's mounting comes from the options (the scenario's lidar)
+//! or else from `/tf_static` (base frame → laser frame, as `robot_state_publisher` gives it).
+//! Scans are best-effort: one lost on the wire is one the SLAM does not see, not an error.
+
+use super::bag_scans::{Stamped, interpolate};
+use super::bag_writer::{MessageSink, Qos};
+use super::msgs::{LaserScan, OccupancyGridMsg, Odometry, TfMessage, TransformStamped};
+use super::wire::{Reader, WireError, WireSink};
+use crate::error::{Error, Result};
+use crate::grid::MapServerMap;
+use crate::io::atomic::{StagedDir, write_json};
+use crate::io::trajectory_csv;
+use crate::pose::Pose2;
+use crate::slam::{BeamLayout, GridSlam, SlamOptions};
+use std::collections::VecDeque;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// What the robot node does.
+#[derive(Debug, Clone)]
+pub struct RobotOptions {
+    /// The robot: its topics are `/<name>/…` and its frames `<name>/…`.
+    pub name: String,
+    /// The DDS domain (ROS_DOMAIN_ID).
+    pub domain: u16,
+    /// The SLAM's settings.
+    pub slam: SlamOptions,
+    /// The laser's pose on the robot, when known; else read from `/tf_static`.
+    pub mount: Option<Pose2>,
+    /// Simulated (stamp) seconds between two publications of the map.
+    pub map_period: f64,
+    /// Wall seconds without a scan, once scans came, after which the robot's run is over.
+    pub idle: f64,
+    /// Stop after this many wall seconds in any case.
+    pub duration: Option<f64>,
+    /// Write the final map, trajectory and a report here.
+    pub out: Option<PathBuf>,
+}
+
+/// `robot.json`: what the node received and made.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct RobotNodeReport {
+    /// The robot.
+    pub robot: String,
+    /// Scans received on `/<robot>/scan`.
+    pub scans_received: u64,
+    /// Scans mapped.
+    pub scans_mapped: u64,
+    /// Scans dropped: outside the odometry received, or not a scan of the first one's layout.
+    pub scans_dropped: u64,
+    /// Maps published on `/<robot>/map`.
+    pub maps_published: u64,
+    /// Where the laser's mounting came from: `options` or `/tf_static`, or `none` (at the base).
+    pub mount_source: String,
+    /// Wall time in the SLAM (s).
+    pub slam_seconds: f64,
+}
+
+/// Odometry samples kept for pairing: scans come at most this far behind the odometry.
+const ODOMETRY_KEPT: usize = 4096;
+
+/// How long a scan waits for the odometry that covers its stamp before it is dropped.
+const ODOMETRY_WAIT: Duration = Duration::from_secs(1);
+
+/// How long the mounting is waited for on `/tf_static` once the first scan came.
+const MOUNT_WAIT: Duration = Duration::from_secs(2);
+
+fn wire_failed(e: WireError) -> Error {
+    Error::Middleware(e.to_string())
+}
+
+/// The laser frame's pose in the base frame, if `/tf_static` gave it directly.
+fn mount_in(statics: &[TransformStamped], base: &str, laser: &str) -> Option<Pose2> {
+    let bare = |f: &str| f.trim_start_matches('/').to_string();
+    statics
+        .iter()
+        .find(|t| bare(&t.header.frame_id) == bare(base) && bare(&t.child_frame_id) == bare(laser))
+        .map(|t| t.transform.planar())
+}
+
+/// Why a scan does not fit the layout of the first one, if it does not.
+fn misfit(scan: &LaserScan, layout: &BeamLayout, beams: usize) -> Option<String> {
+    let described = scan.beams_described();
+    if described.is_none_or(|n| n.abs_diff(scan.ranges.len()) > 1) || scan.ranges.is_empty() {
+        return Some(format!(
+            "{} ranges, but its angles describe {:?}",
+            scan.ranges.len(),
+            described
+        ));
+    }
+    (scan.ranges.len() != beams
+        || scan.angle_min as f64 != layout.first_bearing
+        || scan.angle_increment as f64 != layout.increment)
+        .then(|| {
+            format!(
+                "{} beams from {} rad by {}, unlike the first scan",
+                scan.ranges.len(),
+                scan.angle_min,
+                scan.angle_increment
+            )
+        })
+}
+
+/// The node's state: its SLAM once the first scan came, and what waits to be paired.
+struct RobotCore {
+    options: RobotOptions,
+    slam: Option<(GridSlam, BeamLayout, usize)>,
+    odometry: VecDeque<Stamped>,
+    odometry_frames: Option<(String, String)>,
+    waiting: VecDeque<(f64, Instant, LaserScan)>,
+    statics: Vec<TransformStamped>,
+    mount_source: String,
+    first_scan_at: Option<Instant>,
+    last_arrival: Option<Instant>,
+    last_pose: Option<(Pose2, Pose2)>,
+    next_map_at: f64,
+    report: RobotNodeReport,
+}
+
+impl RobotCore {
+    fn new(options: RobotOptions) -> Self {
+        let report = RobotNodeReport {
+            robot: options.name.clone(),
+            scans_received: 0,
+            scans_mapped: 0,
+            scans_dropped: 0,
+            maps_published: 0,
+            mount_source: String::new(),
+            slam_seconds: 0.0,
+        };
+        Self {
+            options,
+            slam: None,
+            odometry: VecDeque::new(),
+            odometry_frames: None,
+            waiting: VecDeque::new(),
+            statics: Vec::new(),
+            mount_source: String::new(),
+            first_scan_at: None,
+            last_arrival: None,
+            last_pose: None,
+            next_map_at: 0.0,
+            report,
+        }
+    }
+
+    fn odometry(&mut self, m: Odometry) {
+        let time = m.header.stamp.seconds();
+        if self.odometry.back().is_some_and(|s| s.time >= time) {
+            return;
+        }
+        self.odometry_frames
+            .get_or_insert_with(|| (m.header.frame_id.clone(), m.child_frame_id.clone()));
+        self.odometry.push_back(Stamped {
+            time,
+            pose: m.pose.planar(),
+        });
+        if self.odometry.len() > ODOMETRY_KEPT {
+            self.odometry.pop_front();
+        }
+    }
+
+    fn scan(&mut self, m: LaserScan) {
+        self.report.scans_received += 1;
+        self.first_scan_at.get_or_insert_with(Instant::now);
+        self.last_arrival = Some(Instant::now());
+        self.waiting
+            .push_back((m.header.stamp.seconds(), Instant::now(), m));
+    }
+
+    /// The SLAM, made on the first scan once the laser's mounting is known (or given up on).
+    fn slam_for(&mut self, scan: &LaserScan) -> Option<&mut (GridSlam, BeamLayout, usize)> {
+        if self.slam.is_none() {
+            let base = self
+                .odometry_frames
+                .as_ref()
+                .map_or(format!("{}/base_link", self.options.name), |f| f.1.clone());
+            let from_tf = mount_in(&self.statics, &base, &scan.header.frame_id);
+            let waited = self
+                .first_scan_at
+                .is_some_and(|t| t.elapsed() >= MOUNT_WAIT);
+            let (mount, source) = match (self.options.mount, from_tf) {
+                (Some(m), _) => (m, "options"),
+                (None, Some(m)) => (m, "/tf_static"),
+                (None, None) if waited => (Pose2::identity(), "none"),
+                (None, None) => return None,
+            };
+            if source == "none" {
+                eprintln!(
+                    "mrmap robot {}: no {base} → {} on /tf_static; the laser is taken to sit at the base",
+                    self.options.name, scan.header.frame_id
+                );
+            }
+            self.mount_source = source.into();
+            let layout = BeamLayout {
+                mount,
+                ..BeamLayout::centred(
+                    scan.angle_min as f64,
+                    scan.angle_increment as f64,
+                    scan.range_max as f64,
+                )
+            };
+            self.slam = Some((
+                GridSlam::new(self.options.slam, layout),
+                layout,
+                scan.ranges.len(),
+            ));
+        }
+        self.slam.as_mut()
+    }
+
+    /// Maps every waiting scan whose odometry has come; drops those it never will.
+    fn map_waiting(&mut self) -> bool {
+        let mut mapped = false;
+        while let Some((time, arrived, _)) = self.waiting.front() {
+            let (time, arrived) = (*time, *arrived);
+            let track = self.odometry.make_contiguous();
+            let covered = track.last().is_some_and(|s| s.time >= time);
+            if !covered && arrived.elapsed() < ODOMETRY_WAIT {
+                break;
+            }
+            let (_, _, scan) = self.waiting.pop_front().expect("front");
+            let Some(odometry) = interpolate(track, time) else {
+                self.report.scans_dropped += 1;
+                continue;
+            };
+            let t = Instant::now();
+            let name = self.options.name.clone();
+            let Some((slam, layout, beams)) = self.slam_for(&scan) else {
+                self.waiting.push_front((time, arrived, scan));
+                break;
+            };
+            if let Some(why) = misfit(&scan, layout, *beams) {
+                eprintln!("mrmap robot {name}: scan at {time:.3} s dropped: {why}");
+                self.report.scans_dropped += 1;
+                continue;
+            }
+            let min = scan.range_min;
+            let ranges: Vec<f32> = scan
+                .ranges
+                .iter()
+                .map(|&r| if r < min { f32::NAN } else { r })
+                .collect();
+            let pose = slam.process(time, &odometry, &ranges, None);
+            self.report.slam_seconds += t.elapsed().as_secs_f64();
+            self.report.scans_mapped += 1;
+            self.last_pose = Some((pose, odometry));
+            mapped = true;
+        }
+        mapped
+    }
+
+    /// The stamp of the last scan mapped, if it is time to publish the map.
+    fn map_due(&mut self) -> Option<f64> {
+        let t = self.slam.as_ref()?.0.trajectory().last()?.time;
+        (t >= self.next_map_at).then(|| {
+            self.next_map_at = t + self.options.map_period;
+            t
+        })
+    }
+
+    fn over(&self, started: Instant) -> bool {
+        let idle = Duration::from_secs_f64(self.options.idle);
+        let quiet = self
+            .first_scan_at
+            .is_some_and(|_| self.waiting.is_empty() && self.last_arrival_age() >= idle);
+        quiet
+            || self
+                .options
+                .duration
+                .is_some_and(|d| started.elapsed().as_secs_f64() >= d)
+    }
+
+    fn last_arrival_age(&self) -> Duration {
+        self.last_arrival.map_or(Duration::ZERO, |t| t.elapsed())
+    }
+}
+
+/// The node on the wire.
+struct RobotNode {
+    sink: WireSink,
+    scans: Reader<LaserScan>,
+    odometry: Reader<Odometry>,
+    statics: Reader<TfMessage>,
+    map_topic: String,
+    core: RobotCore,
+}
+
+impl RobotNode {
+    fn start(options: RobotOptions) -> Result<Self> {
+        let mut sink = WireSink::join(options.domain).map_err(wire_failed)?;
+        let name = &options.name;
+        let map_topic = format!("/{name}/map");
+        sink.declare::<OccupancyGridMsg>(&map_topic, Qos::Latched)?;
+        sink.declare::<TfMessage>("/tf", Qos::Reliable)?;
+        let wire = sink.wire();
+        Ok(Self {
+            scans: wire
+                .reader(&format!("/{name}/scan"), Qos::Sensor)
+                .map_err(wire_failed)?,
+            odometry: wire
+                .reader(&format!("/{name}/odom"), Qos::Reliable)
+                .map_err(wire_failed)?,
+            statics: wire
+                .reader("/tf_static", Qos::Latched)
+                .map_err(wire_failed)?,
+            sink,
+            map_topic,
+            core: RobotCore::new(options),
+        })
+    }
+
+    /// Takes what arrived; a message that does not decode is reported and dropped.
+    fn drain(&mut self) {
+        let name = self.core.options.name.clone();
+        let bad = |topic: &str, e: &dyn std::fmt::Display| {
+            eprintln!("mrmap robot {name}: a message on {topic} dropped: {e}");
+        };
+        for m in self.statics.take_all() {
+            match m {
+                Ok(m) => self.core.statics.extend(m.transforms),
+                Err(e) => bad("/tf_static", &e),
+            }
+        }
+        for m in self.odometry.take_all() {
+            match m {
+                Ok(m) => self.core.odometry(m),
+                Err(e) => bad(self.odometry.topic(), &e),
+            }
+        }
+        for m in self.scans.take_all() {
+            match m {
+                Ok(m) => self.core.scan(m),
+                Err(e) => {
+                    self.core.report.scans_received += 1;
+                    self.core.report.scans_dropped += 1;
+                    bad(self.scans.topic(), &e)
+                }
+            }
+        }
+    }
+
+    /// Publishes the map, stamped `time`, and the map → odometry correction.
+    fn publish(&mut self, time: f64) -> Result<()> {
+        let name = &self.core.options.name;
+        let Some((slam, ..)) = &self.core.slam else {
+            return Ok(());
+        };
+        let Some(map) = slam.map() else {
+            return Ok(());
+        };
+        let ns = super::msgs::nanos_of_seconds(time);
+        let message = OccupancyGridMsg::of_map(map, ns, &format!("{name}/map"));
+        self.sink.put(&self.map_topic, Qos::Latched, ns, &message)?;
+        self.core.report.maps_published += 1;
+        if let Some((pose, odometry)) = self.core.last_pose {
+            let odom_frame = self
+                .core
+                .odometry_frames
+                .as_ref()
+                .map_or(format!("{name}/odom"), |f| f.0.clone());
+            let correction = TransformStamped::planar(
+                ns,
+                &format!("{name}/map"),
+                &odom_frame,
+                &(pose * odometry.inverse()),
+            );
+            self.sink.put(
+                "/tf",
+                Qos::Reliable,
+                ns,
+                &TfMessage {
+                    transforms: vec![correction],
+                },
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// Checks what the node is given before it joins the domain.
+pub fn check_options(options: &RobotOptions) -> Result<()> {
+    let bad = |flag: &str, what: String| Err(Error::bad_input(flag, what));
+    if options.name.is_empty()
+        || options
+            .name
+            .contains(|c: char| c.is_whitespace() || c == '/')
+    {
+        return bad(
+            "--name",
+            format!("`{}` is not a ROS 2 namespace", options.name),
+        );
+    }
+    if !(options.map_period.is_finite() && options.map_period > 0.0) {
+        return bad(
+            "--map-rate",
+            format!(
+                "must be a positive rate, found a period of {} s",
+                options.map_period
+            ),
+        );
+    }
+    if !(options.idle.is_finite() && options.idle > 0.0) {
+        return bad(
+            "--idle",
+            format!(
+                "must be a positive number of seconds, found {}",
+                options.idle
+            ),
+        );
+    }
+    if let Some(d) = options.duration
+        && !(d.is_finite() && d > 0.0)
+    {
+        return bad(
+            "--duration",
+            format!("must be a positive number of seconds, found {d}"),
+        );
+    }
+    Ok(())
+}
+
+/// Runs the robot until its scans stop (or `duration` passes), then publishes its final map and
+/// writes its outputs.
+pub fn run(options: RobotOptions) -> Result<RobotNodeReport> {
+    check_options(&options)?;
+    let staged = options
+        .out
+        .as_ref()
+        .map(|out| StagedDir::new(out, "robot.json"))
+        .transpose()?;
+    let mut node = RobotNode::start(options)?;
+    let name = node.core.options.name.clone();
+    eprintln!(
+        "mrmap robot {name}: listening on /{name}/scan and /{name}/odom, domain {}",
+        node.core.options.domain
+    );
+    let started = Instant::now();
+    while !node.core.over(started) {
+        node.drain();
+        if node.core.map_waiting()
+            && let Some(time) = node.core.map_due()
+        {
+            node.publish(time)?;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    node.drain();
+    node.core.map_waiting();
+    let Some((slam, ..)) = node.core.slam.as_mut() else {
+        return Err(Error::bad_input(
+            format!("/{name}/scan"),
+            format!(
+                "no scan could be mapped ({} received, {} odometry messages on /{name}/odom)",
+                node.core.report.scans_received,
+                node.core.odometry.len()
+            ),
+        ));
+    };
+    slam.finish();
+    let last = slam.trajectory().last().map_or(0.0, |p| p.time);
+    node.publish(last)?;
+    if !node.sink.flush(Duration::from_secs(2)) {
+        eprintln!("mrmap robot {name}: not every subscriber acknowledged the last map");
+    }
+    let report = node.core.report.clone();
+    let report = RobotNodeReport {
+        mount_source: node.core.mount_source.clone(),
+        ..report
+    };
+    if let (Some(staged), Some((slam, ..))) = (staged, &node.core.slam) {
+        let map = slam.map().expect("a scan was mapped");
+        MapServerMap::from_occupancy(map).save(&staged.path("map.yaml")?, None)?;
+        trajectory_csv::write(
+            &staged.path("trajectory.csv")?,
+            slam.trajectory().iter().map(|p| (p.time, &p.pose)),
+        )?;
+        write_json(&staged.path("robot.json")?, &report)?;
+        staged.commit()?;
+    }
+    eprintln!(
+        "mrmap robot {name}: {} scans received, {} mapped, {} dropped; {} maps published",
+        report.scans_received, report.scans_mapped, report.scans_dropped, report.maps_published
+    );
+    Ok(report)
+}
