@@ -502,3 +502,153 @@ fn a_run_published_live_reaches_cyclone_dds_as_the_run_records_it() {
         );
     }
 }
+
+/// Runs `mrmap` with `args` in the background, to its end or until `limit`.
+fn mrmap_within(
+    args: Vec<String>,
+    limit: Duration,
+) -> std::thread::JoinHandle<(Option<i32>, String, String)> {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_mrmap"));
+    cmd.args(args);
+    std::thread::spawn(move || output_within(cmd, limit))
+}
+
+fn strings(args: &[&str]) -> Vec<String> {
+    args.iter().map(|a| a.to_string()).collect()
+}
+
+/// Four processes on one DDS domain, as on four machines: the simulator publishing scans and
+/// odometry only, each robot's SLAM in its own `mrmap robot`, and `mrmap merge-node` fusing the
+/// maps they publish. The merged map must be the room, and robot_1's map frame where the starts
+/// put it.
+#[test]
+fn robots_in_their_own_processes_map_and_the_node_merges_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let domain = (40 + (std::process::id() + 110) % 150).to_string();
+    let at = |name: &str| dir.path().join(name).to_string_lossy().into_owned();
+    let node = mrmap_within(
+        strings(&[
+            "merge-node",
+            "--robots",
+            "robot_0,robot_1",
+            "--domain",
+            &domain,
+        ])
+        .into_iter()
+        .chain(strings(&["--duration", "55", "--out", &at("merged")]))
+        .collect(),
+        Duration::from_secs(90),
+    );
+    let robots: Vec<_> = ["robot_0", "robot_1"]
+        .iter()
+        .map(|name| {
+            mrmap_within(
+                strings(&["robot", "--name", name, "--scenario", "classroom-two"])
+                    .into_iter()
+                    .chain(strings(&["--domain", &domain, "--out", &at(name)]))
+                    .collect(),
+                Duration::from_secs(90),
+            )
+        })
+        .collect();
+    // Discovery first: scans are best effort, and the first would go to nobody.
+    std::thread::sleep(Duration::from_secs(3));
+    let run = Command::new(env!("CARGO_BIN_EXE_mrmap"))
+        .args([
+            "run",
+            "classroom-two",
+            "--quiet",
+            "--ros2",
+            "--robot-process",
+        ])
+        .args(["--domain", &domain, "--pace", "5", "--out", &at("run")])
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let report: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("run/report.json")).unwrap())
+            .unwrap();
+    assert_eq!(report["robots_elsewhere"], true);
+    assert!(
+        !dir.path().join("run/robots").exists(),
+        "the simulator mapped what the robot processes were to map"
+    );
+    let mut starts = Vec::new();
+    for (k, robot) in robots.into_iter().enumerate() {
+        let (code, _, stderr) = robot.join().unwrap();
+        assert_eq!(code, Some(0), "robot_{k}: {stderr}");
+        let name = format!("robot_{k}");
+        let told: Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.path().join(&name).join("robot.json")).unwrap(),
+        )
+        .unwrap();
+        let sent = report["robots"][k]["scans"].as_u64().unwrap();
+        let mapped = told["scans_mapped"].as_u64().unwrap();
+        // Best effort on one machine: all of them, or all but a handful.
+        assert!(
+            mapped + 5 >= sent && mapped <= sent,
+            "{name}: {mapped} of {sent} scans mapped"
+        );
+        assert_eq!(told["mount_source"], "options");
+        let s = &report["robots"][k]["start"];
+        starts.push(Pose2::new(
+            nalgebra::Vector2::new(s["x"].as_f64().unwrap(), s["y"].as_f64().unwrap()),
+            s["theta"].as_f64().unwrap(),
+        ));
+    }
+    let (code, _, stderr) = node.join().unwrap();
+    assert_eq!(code, Some(0), "merge-node: {stderr}");
+    let frames: Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("merged/frames.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(frames["global_frame"], "map");
+    let f = &frames["frames"]["robot_1/map"];
+    let found = Pose2::new(
+        nalgebra::Vector2::new(f["x"].as_f64().unwrap(), f["y"].as_f64().unwrap()),
+        f["theta"].as_f64().unwrap(),
+    );
+    // Each SLAM map's frame is its robot's start; both robots' odometry is noisy.
+    let truth = starts[0].inverse() * starts[1];
+    let off = (found.translation.vector - truth.translation.vector).norm();
+    let turn = angle_distance(found.rotation.angle(), truth.rotation.angle());
+    assert!(
+        off < 0.15 && turn < 1f64.to_radians(),
+        "robot_1/map at {found:?}, truly {truth:?}: {off:.3} m, {:.2}°",
+        turn.to_degrees()
+    );
+    let (x, y, theta) = xy_theta(&starts[0]);
+    let score = Command::new(env!("CARGO_BIN_EXE_mrmap"))
+        .args([
+            "score",
+            &at("merged/map.yaml"),
+            "--truth",
+            &at("run/truth.yaml"),
+        ])
+        .args([
+            "--pose",
+            &format!("{x},{y},{theta}"),
+            "--json",
+            &at("score.json"),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        score.status.success(),
+        "{}",
+        String::from_utf8_lossy(&score.stderr)
+    );
+    let scored: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("score.json")).unwrap())
+            .unwrap();
+    let f1 = scored["score"]["occupied_tol1"]["f1"].as_f64().unwrap();
+    let coverage = scored["score"]["coverage"].as_f64().unwrap();
+    assert!(
+        f1 >= 0.95 && coverage >= 0.9,
+        "merged map: occupied F1 (1 cell) {f1:.3}, coverage {coverage:.3}"
+    );
+}
