@@ -24,6 +24,8 @@ use crate::merge::temporal::{PairState, TemporalOptions};
 use crate::merge::{AlignOptions, FusionRule, PlacedGrid};
 use crate::pose::{Pose2, xy_theta};
 use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::sync::mpsc;
 use std::time::{Duration, Instant, SystemTime};
 
 /// What the node does, and how often (the rates are m-explore's parameters of the same names).
@@ -90,7 +92,7 @@ struct RobotMap {
     name: String,
     /// Its map frame, as its maps' headers name it (or `<robot>/map`).
     frame: String,
-    map: Option<OccupancyGrid>,
+    map: Option<Arc<OccupancyGrid>>,
     received: usize,
     dropped: usize,
 }
@@ -117,11 +119,80 @@ pub struct PairNews {
     pub transform: Option<Pose2>,
 }
 
-/// The node's memory, apart from the wire: the robots' newest maps, the pairs' validation, and
-/// where each robot's frame lies in the global one.
+/// The robots' maps as they stood when an estimation was asked for: what [`Estimator::run`]
+/// aligns, away from the node's loop.
+pub struct EstimationJob {
+    /// The robots with a map: index, name and map.
+    maps: Vec<(usize, String, Arc<OccupancyGrid>)>,
+}
+
+/// What an estimation found: each robot's map frame in the global frame (for those joined), and
+/// what each realigned pair came to.
+pub struct Estimation {
+    poses: Vec<(usize, Option<Pose2>)>,
+    /// The pairs aligned again, and their verdicts.
+    pub news: Vec<PairNews>,
+    /// How long the alignments took (ms).
+    pub millis: f64,
+}
+
+/// The pairs' alignment and temporal validation: the costly part of the node, which runs on a
+/// thread of its own so that fusing and publishing go on at their rate meanwhile.
+pub struct Estimator {
+    merger: MapMerger,
+}
+
+impl Estimator {
+    /// An estimator with no history.
+    pub fn new(options: &NodeOptions) -> Self {
+        Self {
+            merger: MapMerger::new(options.align, options.temporal),
+        }
+    }
+
+    /// Aligns the pairs whose maps changed since their last alignment and joins the robots to
+    /// the global frame (the first robot's map frame) through the valid pairs.
+    pub fn run(&mut self, job: &EstimationJob) -> Estimation {
+        let started = Instant::now();
+        let sources: Vec<MapSource> = job
+            .maps
+            .iter()
+            .map(|(i, _, map)| MapSource { owner: *i, map })
+            .collect();
+        let round = self.merger.merge(&sources, &|_, _| None);
+        let name = |owner: usize| {
+            let k = job.maps.iter().position(|(i, _, _)| *i == owner);
+            job.maps[k.expect("a source's owner")].1.clone()
+        };
+        let news = round
+            .pairs
+            .iter()
+            .filter(|p| p.realigned)
+            .map(|p| PairNews {
+                robots: (name(p.a), name(p.b)),
+                state: p.state,
+                reason: p.alignment.reason.clone(),
+                transform: p.transform,
+            })
+            .collect();
+        Estimation {
+            poses: job
+                .maps
+                .iter()
+                .zip(round.poses)
+                .map(|((i, _, _), pose)| (*i, pose))
+                .collect(),
+            news,
+            millis: started.elapsed().as_secs_f64() * 1e3,
+        }
+    }
+}
+
+/// The node's memory, apart from the wire: the robots' newest maps and where each robot's frame
+/// lies in the global one (the pairs' validation is the [`Estimator`]'s).
 pub struct MergeCore {
     robots: Vec<RobotMap>,
-    merger: MapMerger,
+    estimator: Estimator,
     options: NodeOptions,
     /// Each robot's map frame in the global frame, for those joined.
     poses: Vec<Option<Pose2>>,
@@ -134,7 +205,7 @@ impl MergeCore {
     pub fn new(options: NodeOptions) -> Self {
         Self {
             robots: Vec::new(),
-            merger: MapMerger::new(options.align, options.temporal),
+            estimator: Estimator::new(&options),
             options,
             poses: Vec::new(),
             changed_since_estimation: false,
@@ -174,7 +245,7 @@ impl MergeCore {
         if !frame.is_empty() {
             robot.frame = frame;
         }
-        robot.map = Some(map);
+        robot.map = Some(Arc::new(map));
         self.changed_since_estimation = true;
         self.changed_since_fusion = true;
         Ok(())
@@ -191,9 +262,20 @@ impl MergeCore {
     }
 
     /// Aligns the pairs whose maps changed and joins the robots to the global frame through
-    /// the valid pairs (or places them by their known initial poses). Returns what each
-    /// realigned pair came to.
+    /// the valid pairs (or places them by their known initial poses), here and now. Returns
+    /// what each realigned pair came to.
     pub fn estimate(&mut self) -> Vec<PairNews> {
+        let Some(job) = self.estimation_job() else {
+            return Vec::new();
+        };
+        let done = self.estimator.run(&job);
+        self.apply_estimation(&done);
+        done.news
+    }
+
+    /// The maps as they stand, for an [`Estimator`] to align; `None` when the robots are placed
+    /// by their known initial poses (done here: there is nothing to estimate).
+    pub fn estimation_job(&mut self) -> Option<EstimationJob> {
         self.changed_since_estimation = false;
         let with_maps: Vec<usize> = (0..self.robots.len())
             .filter(|&i| self.robots[i].map.is_some())
@@ -207,31 +289,24 @@ impl MergeCore {
                     .copied();
                 self.set_pose(i, known);
             }
-            return Vec::new();
+            return None;
         }
-        let sources: Vec<MapSource> = with_maps
-            .iter()
-            .map(|&i| MapSource {
-                owner: i,
-                map: self.robots[i].map.as_ref().expect("filtered on a map"),
-            })
-            .collect();
-        let round = self.merger.merge(&sources, &|_, _| None);
-        let news = round
-            .pairs
-            .iter()
-            .filter(|p| p.realigned)
-            .map(|p| PairNews {
-                robots: (self.robots[p.a].name.clone(), self.robots[p.b].name.clone()),
-                state: p.state,
-                reason: p.alignment.reason.clone(),
-                transform: p.transform,
-            })
-            .collect();
-        for (k, &i) in with_maps.iter().enumerate() {
-            self.set_pose(i, round.poses[k]);
+        Some(EstimationJob {
+            maps: with_maps
+                .iter()
+                .map(|&i| {
+                    let r = &self.robots[i];
+                    (i, r.name.clone(), r.map.clone().expect("filtered on a map"))
+                })
+                .collect(),
+        })
+    }
+
+    /// Takes what an estimation found: the robots' frames in the global one.
+    pub fn apply_estimation(&mut self, done: &Estimation) {
+        for &(i, pose) in &done.poses {
+            self.set_pose(i, pose);
         }
-        news
     }
 
     fn set_pose(&mut self, i: usize, pose: Option<Pose2>) {
@@ -256,7 +331,7 @@ impl MergeCore {
         let placed: Vec<PlacedGrid> = joined
             .iter()
             .map(|&(i, pose)| PlacedGrid {
-                grid: self.robots[i].map.as_ref().expect("filtered on a map"),
+                grid: self.robots[i].map.as_deref().expect("filtered on a map"),
                 pose,
             })
             .collect();
@@ -484,11 +559,10 @@ impl Node {
         }
     }
 
-    fn estimate(&mut self) {
-        let t = Instant::now();
-        let news = self.core.estimate();
-        let ms = t.elapsed().as_secs_f64() * 1e3;
-        for n in &news {
+    /// Takes an estimation the worker finished, and tells what it found.
+    fn estimated(&mut self, done: &Estimation) {
+        self.core.apply_estimation(done);
+        for n in &done.news {
             let (a, b) = (&n.robots.0, &n.robots.1);
             match (n.state, n.transform) {
                 (PairState::Valid, Some(t)) => {
@@ -501,9 +575,12 @@ impl Node {
                 _ => self.log.say(&format!("{a} + {b}: pending ({})", n.reason)),
             }
         }
-        if !news.is_empty() {
-            self.log
-                .say(&format!("estimated {} pair(s) in {ms:.0} ms", news.len()));
+        if !done.news.is_empty() {
+            self.log.say(&format!(
+                "estimated {} pair(s) in {:.0} ms",
+                done.news.len(),
+                done.millis
+            ));
         }
     }
 
@@ -560,6 +637,19 @@ pub fn run(options: NodeOptions) -> crate::Result<()> {
     // Discovery needs a moment to hear the others: the first look is soon, later ones at the rate.
     let mut next_discovery = started + Duration::from_millis(500).min(discover_every);
     let (mut next_estimation, mut next_merge) = (started, started);
+    // Alignment takes from milliseconds to seconds (eight robots: about one); on its own thread
+    // it does not hold up the maps that arrive meanwhile, which are fused with the frames known.
+    let (jobs, job_in) = mpsc::channel::<EstimationJob>();
+    let (done_out, done) = mpsc::channel::<Estimation>();
+    let mut estimator = Estimator::new(&options);
+    let worker = std::thread::spawn(move || {
+        for job in job_in {
+            if done_out.send(estimator.run(&job)).is_err() {
+                break;
+            }
+        }
+    });
+    let mut estimating = false;
     while end.is_none_or(|e| started.elapsed() < e) {
         let now = Instant::now();
         if options.robots.is_none() && now >= next_discovery {
@@ -567,9 +657,15 @@ pub fn run(options: NodeOptions) -> crate::Result<()> {
             node.discover()?;
         }
         node.drain();
-        if now >= next_estimation && node.core.needs_estimation() {
+        if let Ok(estimation) = done.try_recv() {
+            estimating = false;
+            node.estimated(&estimation);
+        }
+        if !estimating && now >= next_estimation && node.core.needs_estimation() {
             next_estimation = now + estimate_every;
-            node.estimate();
+            if let Some(job) = node.core.estimation_job() {
+                estimating = jobs.send(job).is_ok();
+            }
         }
         if now >= next_merge {
             next_merge = now + merge_every;
@@ -577,6 +673,8 @@ pub fn run(options: NodeOptions) -> crate::Result<()> {
         }
         std::thread::sleep(Duration::from_millis(5));
     }
+    drop(jobs);
+    worker.join().ok();
     for (i, name) in node.core.robot_names().iter().enumerate() {
         let (received, dropped) = node.core.counts(i);
         node.log.say(&format!(
