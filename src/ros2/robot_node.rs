@@ -491,3 +491,164 @@ pub fn run(options: RobotOptions) -> Result<RobotNodeReport> {
     );
     Ok(report)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ros2::msgs::{Header, Pose3};
+    use std::f64::consts::PI;
+
+    const BEAMS: usize = 360;
+
+    fn options() -> RobotOptions {
+        RobotOptions {
+            name: "r".into(),
+            domain: 0,
+            slam: SlamOptions::for_logs(),
+            mount: Some(Pose2::identity()),
+            map_period: 1.0,
+            idle: 5.0,
+            duration: None,
+            out: None,
+        }
+    }
+
+    /// A scan of a 4 × 4 m room centred on the origin from `pose`.
+    fn scan_of_room(time: f64, pose: &Pose2, beams: usize) -> LaserScan {
+        let increment = 2.0 * PI / beams as f64;
+        let (x, y) = (pose.translation.x, pose.translation.y);
+        let ranges = (0..beams)
+            .map(|k| {
+                let bearing = pose.rotation.angle() - PI + k as f64 * increment;
+                let (dx, dy) = (bearing.cos(), bearing.sin());
+                let along = |p: f64, d: f64| {
+                    if d.abs() < 1e-12 {
+                        f64::INFINITY
+                    } else {
+                        ((2.0f64.copysign(d)) - p) / d
+                    }
+                };
+                along(x, dx).min(along(y, dy)) as f32
+            })
+            .collect();
+        LaserScan {
+            header: Header::at(super::super::msgs::nanos_of_seconds(time), "r/laser"),
+            angle_min: -PI as f32,
+            angle_max: (PI - increment) as f32,
+            angle_increment: increment as f32,
+            range_min: 0.05,
+            range_max: 10.0,
+            ranges,
+            ..LaserScan::default()
+        }
+    }
+
+    fn odometry(time: f64, pose: &Pose2) -> Odometry {
+        Odometry {
+            header: Header::at(super::super::msgs::nanos_of_seconds(time), "r/odom"),
+            child_frame_id: "r/base_link".into(),
+            pose: Pose3::from_planar(pose),
+            ..Odometry::default()
+        }
+    }
+
+    /// The robot drives along x at 0.5 m/s, turning slowly.
+    fn truth(time: f64) -> Pose2 {
+        Pose2::new(
+            nalgebra::Vector2::new(-1.5 + 0.5 * time, 0.1 * time),
+            0.2 * time,
+        )
+    }
+
+    #[test]
+    fn scans_are_mapped_at_the_odometry_of_their_stamps() {
+        let mut core = RobotCore::new(options());
+        for k in 0..=30 {
+            let t = 1.0 + 0.1 * k as f64;
+            core.odometry(odometry(t, &truth(t)));
+        }
+        // Between the odometry's samples, and one before its first.
+        for k in 0..29 {
+            let t = 1.05 + 0.1 * k as f64;
+            core.scan(scan_of_room(t, &truth(t), BEAMS));
+        }
+        core.scan(scan_of_room(0.5, &truth(0.5), BEAMS));
+        assert!(core.map_waiting());
+        assert_eq!(core.report.scans_received, 30);
+        assert_eq!(core.report.scans_mapped, 29);
+        assert_eq!(core.report.scans_dropped, 1, "the scan before any odometry");
+        let (slam, ..) = core.slam.as_ref().unwrap();
+        // The map frame is the odometry frame: with exact odometry the poses stay on the truth.
+        for p in slam.trajectory() {
+            let off = (p.pose.translation.vector - truth(p.time).translation.vector).norm();
+            assert!(off < 0.03, "at {:.2} s: {off:.4} m off", p.time);
+        }
+        // The first scan is placed at its odometry, halfway between two samples.
+        let first = &slam.trajectory()[0];
+        let off = (first.pose.translation.vector - truth(1.05).translation.vector).norm();
+        assert!(
+            off < 1e-6,
+            "the first scan's pose is {off} m from its odometry"
+        );
+        assert_eq!(core.mount_source, "options");
+    }
+
+    #[test]
+    fn a_scan_waits_for_the_odometry_past_its_stamp() {
+        let mut core = RobotCore::new(options());
+        core.odometry(odometry(0.0, &truth(0.0)));
+        core.scan(scan_of_room(0.05, &truth(0.05), BEAMS));
+        assert!(!core.map_waiting(), "mapped before its odometry came");
+        assert_eq!(core.waiting.len(), 1);
+        core.odometry(odometry(0.1, &truth(0.1)));
+        assert!(core.map_waiting());
+        assert_eq!(core.report.scans_mapped, 1);
+    }
+
+    #[test]
+    fn a_scan_unlike_the_first_is_dropped() {
+        let mut core = RobotCore::new(options());
+        for k in 0..=3 {
+            let t = 0.1 * k as f64;
+            core.odometry(odometry(t, &truth(t)));
+        }
+        core.scan(scan_of_room(0.05, &truth(0.05), BEAMS));
+        core.scan(scan_of_room(0.15, &truth(0.15), BEAMS / 2));
+        let mut short = scan_of_room(0.25, &truth(0.25), BEAMS);
+        short.ranges.truncate(100);
+        core.scan(short);
+        core.map_waiting();
+        assert_eq!(
+            (core.report.scans_mapped, core.report.scans_dropped),
+            (1, 2)
+        );
+    }
+
+    #[test]
+    fn the_mount_comes_from_tf_static_when_not_given() {
+        let laser = Pose2::new(nalgebra::Vector2::new(0.2, -0.05), 0.1);
+        let statics = vec![
+            TransformStamped::planar(0, "r/base_link", "r/camera", &Pose2::identity()),
+            TransformStamped::planar(0, "/r/base_link", "r/laser", &laser),
+        ];
+        let found = mount_in(&statics, "r/base_link", "r/laser").unwrap();
+        assert!((found.translation.vector - laser.translation.vector).norm() < 1e-9);
+        assert!((found.rotation.angle() - 0.1).abs() < 1e-9);
+        assert!(mount_in(&statics, "r/base_link", "r/sonar").is_none());
+
+        let mut core = RobotCore::new(RobotOptions {
+            mount: None,
+            ..options()
+        });
+        core.statics = statics;
+        for k in 0..=2 {
+            let t = 0.1 * k as f64;
+            core.odometry(odometry(t, &truth(t)));
+        }
+        core.scan(scan_of_room(0.05, &(truth(0.05) * laser), BEAMS));
+        assert!(core.map_waiting());
+        assert_eq!(core.mount_source, "/tf_static");
+        let (_, layout, _) = core.slam.as_ref().unwrap();
+        assert!((layout.mount.translation.x - 0.2).abs() < 1e-9);
+    }
+}
