@@ -6,6 +6,8 @@
 //! Needs the `ros2` feature.
 #![cfg(feature = "ros2")]
 
+mod testenv;
+
 use mrmap::merge::evaluation::{Source, cut_view, overlapping_case};
 use mrmap::pose::{Pose2, angle_distance, xy_theta};
 use mrmap::ros2::OccupancyGridMsg;
@@ -17,28 +19,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// A Python with the Cyclone DDS binding, or `None` (and why) where CI does not require one.
 fn python() -> Option<PathBuf> {
-    let candidates: Vec<PathBuf> = std::env::var_os("MRMAP_TEST_PYTHON")
-        .map(PathBuf::from)
-        .into_iter()
-        .chain([Path::new(env!("CARGO_MANIFEST_DIR")).join("target/test-venv/bin/python")])
-        .collect();
-    for p in &candidates {
-        let ok = Command::new(p)
-            .args(["-c", "import cyclonedds.domain"])
-            .output()
-            .is_ok_and(|o| o.status.success());
-        if ok {
-            return Some(p.clone());
-        }
-    }
-    assert!(
-        std::env::var_os("CI").is_none(),
-        "CI must provide a Python with cyclonedds (tried {candidates:?})"
-    );
-    eprintln!("skipped: no Python with cyclonedds (set MRMAP_TEST_PYTHON)");
-    None
+    testenv::test_python("cyclonedds.domain")
 }
 
 /// `map` with only the cells within `share` of its half-diagonal from its centre known: what a
@@ -513,6 +495,20 @@ fn mrmap_within(
     std::thread::spawn(move || output_within(cmd, limit))
 }
 
+fn json_file(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// Runs `cmd`; the test fails with its stderr unless it succeeded.
+fn succeeds(cmd: &mut Command) {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 fn strings(args: &[&str]) -> Vec<String> {
     args.iter().map(|a| a.to_string()).collect()
 }
@@ -553,25 +549,18 @@ fn robots_in_their_own_processes_map_and_the_node_merges_them() {
         .collect();
     // Discovery first: scans are best effort, and the first would go to nobody.
     std::thread::sleep(Duration::from_secs(3));
-    let run = Command::new(env!("CARGO_BIN_EXE_mrmap"))
-        .args([
-            "run",
-            "classroom-two",
-            "--quiet",
-            "--ros2",
-            "--robot-process",
-        ])
-        .args(["--domain", &domain, "--pace", "5", "--out", &at("run")])
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
+    succeeds(
+        Command::new(env!("CARGO_BIN_EXE_mrmap"))
+            .args([
+                "run",
+                "classroom-two",
+                "--quiet",
+                "--ros2",
+                "--robot-process",
+            ])
+            .args(["--domain", &domain, "--pace", "5", "--out", &at("run")]),
     );
-    let report: Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("run/report.json")).unwrap())
-            .unwrap();
+    let report = json_file(&dir.path().join("run/report.json"));
     assert_eq!(report["robots_elsewhere"], true);
     assert!(
         !dir.path().join("run/robots").exists(),
@@ -582,10 +571,7 @@ fn robots_in_their_own_processes_map_and_the_node_merges_them() {
         let (code, _, stderr) = robot.join().unwrap();
         assert_eq!(code, Some(0), "robot_{k}: {stderr}");
         let name = format!("robot_{k}");
-        let told: Value = serde_json::from_str(
-            &std::fs::read_to_string(dir.path().join(&name).join("robot.json")).unwrap(),
-        )
-        .unwrap();
+        let told = json_file(&dir.path().join(&name).join("robot.json"));
         let sent = report["robots"][k]["scans"].as_u64().unwrap();
         let mapped = told["scans_mapped"].as_u64().unwrap();
         // Best effort on one machine: all of them, or all but a handful.
@@ -602,10 +588,7 @@ fn robots_in_their_own_processes_map_and_the_node_merges_them() {
     }
     let (code, _, stderr) = node.join().unwrap();
     assert_eq!(code, Some(0), "merge-node: {stderr}");
-    let frames: Value = serde_json::from_str(
-        &std::fs::read_to_string(dir.path().join("merged/frames.json")).unwrap(),
-    )
-    .unwrap();
+    let frames = json_file(&dir.path().join("merged/frames.json"));
     assert_eq!(frames["global_frame"], "map");
     let f = &frames["frames"]["robot_1/map"];
     let found = Pose2::new(
@@ -622,29 +605,18 @@ fn robots_in_their_own_processes_map_and_the_node_merges_them() {
         turn.to_degrees()
     );
     let (x, y, theta) = xy_theta(&starts[0]);
-    let score = Command::new(env!("CARGO_BIN_EXE_mrmap"))
-        .args([
-            "score",
-            &at("merged/map.yaml"),
-            "--truth",
-            &at("run/truth.yaml"),
-        ])
-        .args([
-            "--pose",
-            &format!("{x},{y},{theta}"),
-            "--json",
-            &at("score.json"),
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        score.status.success(),
-        "{}",
-        String::from_utf8_lossy(&score.stderr)
+    let pose = format!("{x},{y},{theta}");
+    succeeds(
+        Command::new(env!("CARGO_BIN_EXE_mrmap"))
+            .args([
+                "score",
+                &at("merged/map.yaml"),
+                "--truth",
+                &at("run/truth.yaml"),
+            ])
+            .args(["--pose", &pose, "--json", &at("score.json")]),
     );
-    let scored: Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("score.json")).unwrap())
-            .unwrap();
+    let scored = json_file(&dir.path().join("score.json"));
     let f1 = scored["score"]["occupied_tol1"]["f1"].as_f64().unwrap();
     let coverage = scored["score"]["coverage"].as_f64().unwrap();
     assert!(

@@ -4,6 +4,8 @@
 //! `target/test-venv`; elsewhere set `MRMAP_TEST_PYTHON` to a Python with rosbags and numpy.
 //! Without one these tests say so and pass, except under CI (`CI` set), where they fail.
 
+mod testenv;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -18,28 +20,8 @@ fn shared_log(name: &str) -> Option<PathBuf> {
     p.is_file().then_some(p)
 }
 
-/// A Python that has rosbags, or `None` (and why) when there is none and CI does not require it.
 fn python() -> Option<PathBuf> {
-    let candidates: Vec<PathBuf> = std::env::var_os("MRMAP_TEST_PYTHON")
-        .map(PathBuf::from)
-        .into_iter()
-        .chain([Path::new(env!("CARGO_MANIFEST_DIR")).join("target/test-venv/bin/python")])
-        .collect();
-    for p in &candidates {
-        let ok = Command::new(p)
-            .args(["-c", "import rosbags, numpy"])
-            .output()
-            .is_ok_and(|o| o.status.success());
-        if ok {
-            return Some(p.clone());
-        }
-    }
-    assert!(
-        std::env::var_os("CI").is_none(),
-        "CI must provide a Python with rosbags (tried {candidates:?})"
-    );
-    eprintln!("skipped: no Python with rosbags (set MRMAP_TEST_PYTHON)");
-    None
+    testenv::test_python("rosbags, numpy")
 }
 
 fn bagtool(python: &Path, args: &[&str]) -> Output {

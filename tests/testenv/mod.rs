@@ -70,3 +70,31 @@ pub fn box_world_png(w: u32, h: u32, boxes: &[(u32, u32, u32, u32)]) -> Vec<u8> 
         .unwrap();
     out
 }
+
+/// A Python that can import `modules` (comma-separated, as in an `import` statement), for tests
+/// whose other side is a Python implementation: `MRMAP_TEST_PYTHON`, else the environment
+/// `.ci/run` makes in `target/test-venv`. `None` (and why, on stderr) where there is none and CI
+/// does not require one.
+pub fn test_python(modules: &str) -> Option<PathBuf> {
+    let candidates: Vec<PathBuf> = std::env::var_os("MRMAP_TEST_PYTHON")
+        .map(PathBuf::from)
+        .into_iter()
+        .chain([Path::new(env!("CARGO_MANIFEST_DIR")).join("target/test-venv/bin/python")])
+        .collect();
+    let check = format!("import {modules}");
+    for p in &candidates {
+        let ok = Command::new(p)
+            .args(["-c", &check])
+            .output()
+            .is_ok_and(|o| o.status.success());
+        if ok {
+            return Some(p.clone());
+        }
+    }
+    assert!(
+        std::env::var_os("CI").is_none(),
+        "CI must provide a Python with {modules} (tried {candidates:?})"
+    );
+    eprintln!("skipped: no Python with {modules} (set MRMAP_TEST_PYTHON)");
+    None
+}
