@@ -59,6 +59,15 @@ pub enum Rule {
     Logodds,
 }
 
+impl From<Rule> for mrmap::merge::FusionRule {
+    fn from(rule: Rule) -> Self {
+        match rule {
+            Rule::Max => Self::Max,
+            Rule::Logodds => Self::LogOdds,
+        }
+    }
+}
+
 /// The arguments of `mrmap run`.
 #[derive(Debug, clap::Args)]
 pub struct RunArgs {

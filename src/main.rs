@@ -171,13 +171,7 @@ fn slam_command(args: SlamArgs) -> anyhow::Result<ExitCode> {
         max_log_bytes,
         max_line_bytes,
     } = args;
-    if !(resolution.is_finite() && resolution >= 0.001) {
-        return Err(mrmap::Error::bad_input(
-            "--resolution",
-            format!("must be at least 0.001 m, found {resolution}"),
-        )
-        .into());
-    }
+    check_cell_size(resolution)?;
     if let Some(r) = max_range
         && !(r.is_finite() && r > 0.0)
     {
@@ -348,16 +342,12 @@ fn merge_command(args: MergeArgs) -> anyhow::Result<ExitCode> {
         ambiguity_ratio,
         rigid,
     } = args;
-    use mrmap::merge::FusionRule;
     use mrmap::merge::command::{MergeOptions, merge_files};
     let opts = MergeOptions {
         out,
         json,
         resolution,
-        rule: match rule {
-            cli::Rule::Max => FusionRule::Max,
-            cli::Rule::Logodds => FusionRule::LogOdds,
-        },
+        rule: rule.into(),
         max_cells,
         align: mrmap::merge::command::align_options(ambiguity_ratio, rigid)?,
         hints: hint
@@ -387,7 +377,6 @@ fn ros_domain(flag: Option<u16>) -> mrmap::Result<u16> {
 
 #[cfg(feature = "ros2")]
 fn merge_node_command(args: cli::MergeNodeArgs) -> anyhow::Result<ExitCode> {
-    use mrmap::merge::FusionRule;
     use mrmap::ros2::merge_node::{NodeOptions, run};
     let cli::MergeNodeArgs {
         robots,
@@ -424,10 +413,7 @@ fn merge_node_command(args: cli::MergeNodeArgs) -> anyhow::Result<ExitCode> {
         estimation_rate,
         discovery_rate,
         resolution,
-        rule: match rule {
-            cli::Rule::Max => FusionRule::Max,
-            cli::Rule::Logodds => FusionRule::LogOdds,
-        },
+        rule: rule.into(),
         domain,
         initial_poses,
         max_cells,
@@ -472,14 +458,7 @@ fn robot_command(args: cli::RobotArgs) -> anyhow::Result<ExitCode> {
         None => (SlamOptions::for_logs(), None),
     };
     if let Some(r) = resolution {
-        if !(r.is_finite() && r >= 0.001) {
-            return Err(mrmap::Error::bad_input(
-                "--resolution",
-                format!("must be at least 0.001 m, found {r}"),
-            )
-            .into());
-        }
-        slam.resolution = r;
+        slam.resolution = check_cell_size(r)?;
     }
     if no_loop_closure {
         slam.loop_closure = None;
@@ -499,20 +478,24 @@ fn robot_command(args: cli::RobotArgs) -> anyhow::Result<ExitCode> {
 
 #[cfg(not(feature = "ros2"))]
 fn robot_command(_: cli::RobotArgs) -> anyhow::Result<ExitCode> {
-    Err(mrmap::Error::bad_input(
-        "robot",
-        "this mrmap was built without ROS 2 live: cargo build --release --features ros2",
-    )
-    .into())
+    Err(mrmap::ros2::without_ros2("robot").into())
 }
 
 #[cfg(not(feature = "ros2"))]
 fn merge_node_command(_: cli::MergeNodeArgs) -> anyhow::Result<ExitCode> {
-    Err(mrmap::Error::bad_input(
-        "merge-node",
-        "this mrmap was built without ROS 2 live: cargo build --release --features ros2",
-    )
-    .into())
+    Err(mrmap::ros2::without_ros2("merge-node").into())
+}
+
+/// `--resolution` as a cell size: a finite number of at least a millimetre.
+fn check_cell_size(resolution: f64) -> mrmap::Result<f64> {
+    if resolution.is_finite() && resolution >= 0.001 {
+        Ok(resolution)
+    } else {
+        Err(mrmap::Error::bad_input(
+            "--resolution",
+            format!("must be at least 0.001 m, found {resolution}"),
+        ))
+    }
 }
 
 /// The scenario named on the command line, its warnings told on stderr.

@@ -287,7 +287,8 @@ fn room(at: Pose2) -> OccupancyGrid {
 
 #[test]
 fn maps_that_are_not_maps_are_dropped_and_the_last_good_one_kept() {
-    use mrmap::ros2::merge_node::{MergeCore, NodeOptions};
+    use mrmap::ros2::merge_node::{Estimator, MergeCore, NodeOptions};
+    let mut estimator = Estimator::new(&NodeOptions::default());
     let mut core = MergeCore::new(NodeOptions::default());
     let a = core.robot("a");
     let good = OccupancyGridMsg::of_map(&room(Pose2::identity()), 1, "a/map");
@@ -320,7 +321,7 @@ fn maps_that_are_not_maps_are_dropped_and_the_last_good_one_kept() {
         assert!(err.contains(why), "`{why}` not in: {err}");
     }
     assert_eq!(core.counts(a), (1 + n, n));
-    core.estimate();
+    core.estimate(&mut estimator);
     let merged = core.fuse().expect("the good map stands");
     assert_eq!(merged.map.geometry().width(), 120);
     assert_eq!(
@@ -331,7 +332,7 @@ fn maps_that_are_not_maps_are_dropped_and_the_last_good_one_kept() {
 
 #[test]
 fn known_initial_poses_place_the_maps_without_estimating() {
-    use mrmap::ros2::merge_node::{MergeCore, NodeOptions, check_options};
+    use mrmap::ros2::merge_node::{Estimator, MergeCore, NodeOptions, check_options};
     let b_at = mrmap::pose::pose(0.4, -0.2, 0.3);
     let options = NodeOptions {
         robots: Some(vec!["a".into(), "b".into()]),
@@ -344,6 +345,7 @@ fn known_initial_poses_place_the_maps_without_estimating() {
         ..NodeOptions::default()
     };
     check_options(&options).unwrap();
+    let mut estimator = Estimator::new(&options);
     let mut core = MergeCore::new(options);
     let (a, b) = (core.robot("a"), core.robot("b"));
     // The same room in both: without known poses the engine would find them identical.
@@ -352,7 +354,10 @@ fn known_initial_poses_place_the_maps_without_estimating() {
         .unwrap();
     core.receive(b, OccupancyGridMsg::of_map(&map, 1, "b/map"))
         .unwrap();
-    assert!(core.estimate().is_empty(), "nothing is estimated");
+    assert!(
+        core.estimate(&mut estimator).is_empty(),
+        "nothing is estimated"
+    );
     let merged = core.fuse().unwrap();
     assert_eq!(merged.frames.len(), 2);
     assert_eq!(merged.frames[1], ("b/map".to_string(), b_at));
@@ -487,7 +492,7 @@ fn a_run_published_live_reaches_cyclone_dds_as_the_run_records_it() {
 
 /// Runs `mrmap` with `args` in the background, to its end or until `limit`.
 fn mrmap_within(
-    args: Vec<String>,
+    args: &[&str],
     limit: Duration,
 ) -> std::thread::JoinHandle<(Option<i32>, String, String)> {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_mrmap"));
@@ -509,10 +514,6 @@ fn succeeds(cmd: &mut Command) {
     );
 }
 
-fn strings(args: &[&str]) -> Vec<String> {
-    args.iter().map(|a| a.to_string()).collect()
-}
-
 /// Four processes on one DDS domain, as on four machines: the simulator publishing scans and
 /// odometry only, each robot's SLAM in its own `mrmap robot`, and `mrmap merge-node` fusing the
 /// maps they publish. The merged map must be the room, and robot_1's map frame where the starts
@@ -522,27 +523,37 @@ fn robots_in_their_own_processes_map_and_the_node_merges_them() {
     let dir = tempfile::tempdir().unwrap();
     let domain = (40 + (std::process::id() + 110) % 150).to_string();
     let at = |name: &str| dir.path().join(name).to_string_lossy().into_owned();
+    let (merged, robot_out) = (at("merged"), [at("robot_0"), at("robot_1")]);
     let node = mrmap_within(
-        strings(&[
+        &[
             "merge-node",
             "--robots",
             "robot_0,robot_1",
             "--domain",
             &domain,
-        ])
-        .into_iter()
-        .chain(strings(&["--duration", "55", "--out", &at("merged")]))
-        .collect(),
+            "--duration",
+            "55",
+            "--out",
+            &merged,
+        ],
         Duration::from_secs(90),
     );
     let robots: Vec<_> = ["robot_0", "robot_1"]
         .iter()
-        .map(|name| {
+        .zip(&robot_out)
+        .map(|(name, out)| {
             mrmap_within(
-                strings(&["robot", "--name", name, "--scenario", "classroom-two"])
-                    .into_iter()
-                    .chain(strings(&["--domain", &domain, "--out", &at(name)]))
-                    .collect(),
+                &[
+                    "robot",
+                    "--name",
+                    name,
+                    "--scenario",
+                    "classroom-two",
+                    "--domain",
+                    &domain,
+                    "--out",
+                    out,
+                ],
                 Duration::from_secs(90),
             )
         })

@@ -15,7 +15,7 @@
 use super::bag_maps::map_of_message;
 use super::bag_writer::Qos;
 use super::msgs::{OccupancyGridMsg, TfMessage, TransformStamped};
-use super::wire::{Reader, Wire, WireError, Writer};
+use super::wire::{Reader, Wire, Writer};
 use crate::exchange::merger::{MapMerger, MapSource};
 use crate::grid::OccupancyGrid;
 use crate::merge::command::alignable;
@@ -192,7 +192,6 @@ impl Estimator {
 /// lies in the global one (the pairs' validation is the [`Estimator`]'s).
 pub struct MergeCore {
     robots: Vec<RobotMap>,
-    estimator: Estimator,
     options: NodeOptions,
     /// Each robot's map frame in the global frame, for those joined.
     poses: Vec<Option<Pose2>>,
@@ -205,7 +204,6 @@ impl MergeCore {
     pub fn new(options: NodeOptions) -> Self {
         Self {
             robots: Vec::new(),
-            estimator: Estimator::new(&options),
             options,
             poses: Vec::new(),
             changed_since_estimation: false,
@@ -262,13 +260,14 @@ impl MergeCore {
     }
 
     /// Aligns the pairs whose maps changed and joins the robots to the global frame through
-    /// the valid pairs (or places them by their known initial poses), here and now. Returns
-    /// what each realigned pair came to.
-    pub fn estimate(&mut self) -> Vec<PairNews> {
+    /// the valid pairs (or places them by their known initial poses), here and now, with
+    /// `estimator` (the node runs its estimator on a thread instead). Returns what each
+    /// realigned pair came to.
+    pub fn estimate(&mut self, estimator: &mut Estimator) -> Vec<PairNews> {
         let Some(job) = self.estimation_job() else {
             return Vec::new();
         };
-        let done = self.estimator.run(&job);
+        let done = estimator.run(&job);
         self.apply_estimation(&done);
         done.news
     }
@@ -487,16 +486,12 @@ struct Node {
     last_merged: Option<Merged>,
 }
 
-fn wire_failed(e: WireError) -> crate::Error {
-    crate::Error::Middleware(e.to_string())
-}
-
 impl Node {
     fn start(options: &NodeOptions) -> crate::Result<Self> {
-        let wire = Wire::join(options.domain).map_err(wire_failed)?;
+        let wire = Wire::join(options.domain)?;
         let mut node = Self {
-            map_out: wire.writer("/map", Qos::Latched).map_err(wire_failed)?,
-            tf_out: wire.writer("/tf", Qos::Reliable).map_err(wire_failed)?,
+            map_out: wire.writer("/map", Qos::Latched)?,
+            tf_out: wire.writer("/tf", Qos::Reliable)?,
             wire,
             readers: Vec::new(),
             core: MergeCore::new(options.clone()),
@@ -518,10 +513,7 @@ impl Node {
             return Ok(());
         }
         let topic = format!("/{name}/map");
-        let reader = self
-            .wire
-            .reader(&topic, Qos::Latched)
-            .map_err(wire_failed)?;
+        let reader = self.wire.reader(&topic, Qos::Latched)?;
         self.readers.push((i, reader));
         self.log.say(&format!("subscribed to {topic}"));
         Ok(())
@@ -590,7 +582,7 @@ impl Node {
             && let Some(merged) = self.core.fuse()
         {
             let message = OccupancyGridMsg::of_map(&merged.map, now_ns(), self.global);
-            self.map_out.publish(&message).map_err(wire_failed)?;
+            self.map_out.publish(&message)?;
             let g = merged.map.geometry();
             self.log.say(&format!(
                 "published /map: {} × {} cells at {} m from {} robot(s)",
@@ -604,7 +596,7 @@ impl Node {
         // tf is not latched: its listeners expect the frames again and again.
         if let Some(merged) = &self.last_merged {
             let message = tf_message(merged, now_ns(), self.global);
-            self.tf_out.publish(&message).map_err(wire_failed)?;
+            self.tf_out.publish(&message)?;
         }
         Ok(())
     }

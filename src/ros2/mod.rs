@@ -16,6 +16,14 @@ pub mod robot_node;
 pub mod wire;
 
 pub use bag::{Bag, Topic, is_bag};
+
+/// The error of a ROS 2 live command (`what`) in a build without the `ros2` feature.
+pub fn without_ros2(what: &str) -> crate::Error {
+    crate::Error::bad_input(
+        what,
+        "this mrmap was built without ROS 2 live: cargo build --release --features ros2",
+    )
+}
 pub use bag_scans::{BagScans, BagTopics, OdometrySource, read_scans};
 pub use bag_writer::{BagWriter, Qos};
 pub use msgs::{

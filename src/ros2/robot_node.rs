@@ -12,7 +12,7 @@
 use super::bag_scans::{Stamped, interpolate};
 use super::bag_writer::{MessageSink, Qos};
 use super::msgs::{LaserScan, OccupancyGridMsg, Odometry, TfMessage, TransformStamped};
-use super::wire::{Reader, WireError, WireSink};
+use super::wire::{Reader, WireSink};
 use crate::error::{Error, Result};
 use crate::grid::MapServerMap;
 use crate::io::atomic::{StagedDir, write_json};
@@ -72,10 +72,6 @@ const ODOMETRY_WAIT: Duration = Duration::from_secs(1);
 /// How long the mounting is waited for on `/tf_static` once the first scan came.
 const MOUNT_WAIT: Duration = Duration::from_secs(2);
 
-fn wire_failed(e: WireError) -> Error {
-    Error::Middleware(e.to_string())
-}
-
 /// The laser frame's pose in the base frame, if `/tf_static` gave it directly.
 fn mount_in(statics: &[TransformStamped], base: &str, laser: &str) -> Option<Pose2> {
     let bare = |f: &str| f.trim_start_matches('/').to_string();
@@ -116,7 +112,6 @@ struct RobotCore {
     odometry_frames: Option<(String, String)>,
     waiting: VecDeque<(f64, Instant, LaserScan)>,
     statics: Vec<TransformStamped>,
-    mount_source: String,
     first_scan_at: Option<Instant>,
     last_arrival: Option<Instant>,
     last_pose: Option<(Pose2, Pose2)>,
@@ -142,7 +137,6 @@ impl RobotCore {
             odometry_frames: None,
             waiting: VecDeque::new(),
             statics: Vec::new(),
-            mount_source: String::new(),
             first_scan_at: None,
             last_arrival: None,
             last_pose: None,
@@ -198,7 +192,7 @@ impl RobotCore {
                     self.options.name, scan.header.frame_id
                 );
             }
-            self.mount_source = source.into();
+            self.report.mount_source = source.into();
             let layout = BeamLayout {
                 mount,
                 ..BeamLayout::centred(
@@ -295,22 +289,16 @@ struct RobotNode {
 
 impl RobotNode {
     fn start(options: RobotOptions) -> Result<Self> {
-        let mut sink = WireSink::join(options.domain).map_err(wire_failed)?;
+        let mut sink = WireSink::join(options.domain)?;
         let name = &options.name;
         let map_topic = format!("/{name}/map");
         sink.declare::<OccupancyGridMsg>(&map_topic, Qos::Latched)?;
         sink.declare::<TfMessage>("/tf", Qos::Reliable)?;
         let wire = sink.wire();
         Ok(Self {
-            scans: wire
-                .reader(&format!("/{name}/scan"), Qos::Sensor)
-                .map_err(wire_failed)?,
-            odometry: wire
-                .reader(&format!("/{name}/odom"), Qos::Reliable)
-                .map_err(wire_failed)?,
-            statics: wire
-                .reader("/tf_static", Qos::Latched)
-                .map_err(wire_failed)?,
+            scans: wire.reader(&format!("/{name}/scan"), Qos::Sensor)?,
+            odometry: wire.reader(&format!("/{name}/odom"), Qos::Reliable)?,
+            statics: wire.reader("/tf_static", Qos::Latched)?,
             sink,
             map_topic,
             core: RobotCore::new(options),
@@ -471,10 +459,6 @@ pub fn run(options: RobotOptions) -> Result<RobotNodeReport> {
         eprintln!("mrmap robot {name}: not every subscriber acknowledged the last map");
     }
     let report = node.core.report.clone();
-    let report = RobotNodeReport {
-        mount_source: node.core.mount_source.clone(),
-        ..report
-    };
     if let (Some(staged), Some((slam, ..))) = (staged, &node.core.slam) {
         let map = slam.map().expect("a scan was mapped");
         MapServerMap::from_occupancy(map).save(&staged.path("map.yaml")?, None)?;
@@ -590,7 +574,7 @@ mod tests {
             off < 1e-6,
             "the first scan's pose is {off} m from its odometry"
         );
-        assert_eq!(core.mount_source, "options");
+        assert_eq!(core.report.mount_source, "options");
     }
 
     #[test]
@@ -647,7 +631,7 @@ mod tests {
         }
         core.scan(scan_of_room(0.05, &(truth(0.05) * laser), BEAMS));
         assert!(core.map_waiting());
-        assert_eq!(core.mount_source, "/tf_static");
+        assert_eq!(core.report.mount_source, "/tf_static");
         let (_, layout, _) = core.slam.as_ref().unwrap();
         assert!((layout.mount.translation.x - 0.2).abs() < 1e-9);
     }

@@ -22,6 +22,12 @@ use std::marker::PhantomData;
 #[error("DDS: {0}")]
 pub struct WireError(String);
 
+impl From<WireError> for crate::Error {
+    fn from(e: WireError) -> Self {
+        crate::Error::Middleware(e.to_string())
+    }
+}
+
 fn wire_error(what: &str, e: impl std::fmt::Display) -> WireError {
     WireError(format!("{what}: {e}"))
 }
@@ -274,7 +280,8 @@ impl<M: RosMessage> Reader<M> {
 }
 
 /// A live session's messages published as they come ([`crate::live::bag::SessionBag`] writes
-/// the same ones into a bag): one writer per topic, made on the topic's first message.
+/// the same ones into a bag): one writer per topic, made when the topic is declared or on its
+/// first message.
 pub struct WireSink {
     wire: Wire,
     writers: std::collections::HashMap<String, Box<dyn TopicWriter>>,
@@ -358,10 +365,7 @@ impl WireSink {
 impl super::bag_writer::MessageSink for WireSink {
     fn declare<M: RosMessage>(&mut self, topic: &str, qos: Qos) -> crate::Result<()> {
         if !self.writers.contains_key(topic) {
-            let writer = self
-                .wire
-                .writer::<M>(topic, qos)
-                .map_err(|e| crate::Error::Middleware(e.to_string()))?;
+            let writer = self.wire.writer::<M>(topic, qos)?;
             self.writers.insert(topic.to_string(), Box::new(writer));
         }
         Ok(())
@@ -375,14 +379,13 @@ impl super::bag_writer::MessageSink for WireSink {
         message: &M,
     ) -> crate::Result<()> {
         self.declare::<M>(topic, qos)?;
-        let failed = |e: WireError| crate::Error::Middleware(e.to_string());
         let writer = self.writers[topic]
             .as_any()
             .downcast_ref::<Writer<M>>()
             .ok_or_else(|| {
                 crate::Error::Middleware(format!("topic {topic}: published with two types"))
             })?;
-        writer.publish(message).map_err(failed)
+        Ok(writer.publish(message)?)
     }
 }
 

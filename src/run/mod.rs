@@ -88,16 +88,6 @@ fn finish_live(sink: LiveSink) {
     match sink {}
 }
 
-/// The session published live, when `live` asks for it.
-fn live_session(
-    live: Option<LiveTopics>,
-    scenario: &Scenario,
-    starts: &[Pose2],
-) -> Result<Option<SessionBag<LiveSink>>> {
-    live.map(|live| wire_session(live, scenario, starts))
-        .transpose()
-}
-
 /// Holds the run back until simulated time `sim_time` is due at `pace` (0: never waits), so
 /// subscribers see it unfold as a robot's would.
 fn pace_to(pace: f64, sim_time: f64, started: Instant) {
@@ -124,8 +114,7 @@ fn wire_session(
     #[cfg(feature = "ros2")]
     {
         use std::time::Duration;
-        let sink = crate::ros2::wire::WireSink::join(live.domain)
-            .map_err(|e| Error::Middleware(e.to_string()))?;
+        let sink = crate::ros2::wire::WireSink::join(live.domain)?;
         let session = SessionBag::new(sink, scenario, starts)?;
         // The subscribers already listening get the run from its first step, not from whenever
         // discovery happens to match them; with none, this costs half a second.
@@ -137,10 +126,7 @@ fn wire_session(
     #[cfg(not(feature = "ros2"))]
     {
         let _ = (scenario, starts);
-        Err(Error::bad_input(
-            "--ros2",
-            "this mrmap was built without ROS 2 live: cargo build --release --features ros2",
-        ))
+        Err(crate::ros2::without_ros2("--ros2"))
     }
 }
 
@@ -185,7 +171,10 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         )?),
         None => None,
     };
-    let mut live = live_session(opts.ros2, &scenario, &starts)?;
+    let mut live = opts
+        .ros2
+        .map(|live| wire_session(live, &scenario, &starts))
+        .transpose()?;
     let pace = opts.ros2.map_or(0.0, |l| l.pace);
     let mut seen = AtScans::new(names.len());
     let bar = progress_bar(opts.progress, total_steps);
@@ -210,7 +199,7 @@ pub fn run(mut scenario: Scenario, opts: &RunOptions) -> Result<Report> {
         if let Some(live) = live.as_mut() {
             live.step(time, &done, robots, exchange)?;
         }
-        pace_to(pace, session.sim().time(), started);
+        pace_to(pace, time, started);
         if step % 64 == 0 {
             bar.set_position(step);
         }
