@@ -145,10 +145,21 @@ impl Hypothesis {
     /// real-map benchmark's seed 8: fit 0.321 and 39 m of net wall against fit 0.233 and 157 m,
     /// the second within 0.03° of the truth refined on the walls).
     pub fn supersedes(&self, other: &Hypothesis) -> bool {
-        if self.valid && self.score >= SCORE_DOMINANCE * other.score && self.score > other.score {
+        // Scores are compared like with like. A rigid score counts cells that agree exactly; a
+        // tolerant one also counts walls that agree after a shift. So the tolerant score is the
+        // larger, and it is not counted at all for a hypothesis that passes rigidly. When only
+        // one of the two passes rigidly, the verdict reads rigid figures (as `decide` does),
+        // and that one stands.
+        if self.rigid_valid != other.rigid_valid {
+            return self.rigid_valid;
+        }
+        let rigid = self.rigid_valid;
+        let (mine_valid, mine) = self.judged(rigid);
+        let (theirs_valid, theirs) = other.judged(rigid);
+        if mine_valid && mine >= SCORE_DOMINANCE * theirs && mine > theirs {
             return true;
         }
-        if other.valid && other.score >= SCORE_DOMINANCE * self.score && other.score > self.score {
+        if theirs_valid && theirs >= SCORE_DOMINANCE * mine && theirs > mine {
             return false;
         }
         self.fit > other.fit
@@ -1198,5 +1209,55 @@ mod tests {
         // A refused pose wins nothing by its score; two without walls compare by fit.
         assert!(!at(157.0, 0.23, false).supersedes(&at(39.0, 0.32, true)));
         assert!(at(0.0, 0.2, false).supersedes(&at(0.0, 0.1, false)));
+    }
+
+    #[test]
+    fn within_a_basin_a_pose_that_passes_rigidly_stands_over_one_only_the_tolerance_passes() {
+        // Figures of the real-map benchmark's seed 7, acapulco pieces 0 and 1: the right pose
+        // passes rigidly with 66 m (its tolerant score, never counted, would be higher); 0.3 m
+        // off, a pose passes only under the tolerance, with 197 m.
+        let rigid = Hypothesis {
+            transform: Pose2::identity(),
+            x: 0.0,
+            y: 0.0,
+            theta: 0.0,
+            acceptance: 0.989,
+            overlap_cells: 88489,
+            overlap_m2: 884.9,
+            wall_match: 0.96,
+            matched_wall_m: 328.6,
+            contradicting_wall_m: 26.3,
+            constraint_m: 148.6,
+            score: 65.6,
+            valid: true,
+            rigid_score: 65.6,
+            rigid_valid: true,
+            disputed_share: 0.0,
+            regional: false,
+            fit: 0.47,
+            search_fit: 0.0,
+        };
+        let tolerant = Hypothesis {
+            matched_wall_m: 235.0,
+            contradicting_wall_m: 3.8,
+            score: 197.0,
+            rigid_score: 0.0,
+            rigid_valid: false,
+            fit: 0.27,
+            ..rigid
+        };
+        assert!(rigid.supersedes(&tolerant));
+        assert!(!tolerant.supersedes(&rigid));
+        // Whatever the fits.
+        let worse_fit = Hypothesis { fit: 0.2, ..rigid };
+        assert!(worse_fit.supersedes(&tolerant));
+        // Both passing rigidly: their rigid scores and fits compare as before.
+        let other_rigid = Hypothesis {
+            score: 160.0,
+            rigid_score: 160.0,
+            fit: 0.3,
+            ..rigid
+        };
+        assert!(other_rigid.supersedes(&rigid));
     }
 }
