@@ -331,6 +331,8 @@ const SPECTRUM_POINTS: usize = 4000;
 const NATIVE_POINTS: usize = 3000;
 /// Wall points the global search uses at most (the harness measured no loss from 300 to 100).
 const GLOBAL_SEARCH_POINTS: usize = 100;
+/// The global search's rotation step at least (rad).
+const GLOBAL_STEP: f64 = BIN / 2.0;
 /// Wall points the local refinement search uses at most.
 const LOCAL_SEARCH_POINTS: usize = 300;
 /// Levels of the coarse field's pyramid at most (blocks of 2^8 cells: 25 m at 0.1 m).
@@ -387,6 +389,7 @@ fn matcher(linear_window: f64, angular_window: f64) -> CorrelativeMatcher {
         linear_window,
         angular_window,
         min_score: 0.0,
+        min_angular_step: 0.0,
     })
 }
 
@@ -862,7 +865,10 @@ impl<'a> Pair<'a> {
     /// overlap too little last. The coarse field only sees B's walls; an alias that puts A's walls
     /// in B's open space scores as well there.
     fn candidates(&self, hint: Option<Pose2>) -> Vec<(Pose2, f64)> {
-        let global = matcher(self.reach, BIN / 2.0);
+        let global = CorrelativeMatcher::new(CorrelativeOptions {
+            min_angular_step: GLOBAL_STEP,
+            ..*matcher(self.reach, BIN / 2.0).options()
+        });
         let separation = (1.0 / self.coarse).ceil() as i32;
         let rotations = hint
             .filter(|_| self.global)

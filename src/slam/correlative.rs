@@ -18,6 +18,11 @@ pub struct CorrelativeOptions {
     pub angular_window: f64,
     /// A match scoring below this mean field value is rejected. Default 0.3.
     pub min_score: f64,
+    /// The rotation lattice's step at least (rad). The step is otherwise the turn that moves
+    /// the farthest point by one cell, which over a whole map is a small fraction of a degree
+    /// (a search whose rotations are already on a lattice of their own needs no finer one).
+    /// Default 0.
+    pub min_angular_step: f64,
 }
 
 /// How far from the prior the pose may plausibly be: a candidate's score is multiplied by
@@ -38,6 +43,7 @@ impl Default for CorrelativeOptions {
             linear_window: 0.3,
             angular_window: 15f64.to_radians(),
             min_score: 0.3,
+            min_angular_step: 0.0,
         }
     }
 }
@@ -145,7 +151,10 @@ impl CorrelativeMatcher {
             .fold(0.0f64, f64::max)
             .max(res);
         // The rotation that moves the farthest point by one cell (Hess et al. 2016, eq. 7).
-        let step = (1.0 - res * res / (2.0 * reach * reach)).acos().max(1e-4);
+        let step = (1.0 - res * res / (2.0 * reach * reach))
+            .acos()
+            .max(1e-4)
+            .max(self.options.min_angular_step);
         let turns = (self.options.angular_window / step).ceil() as i32;
         let window = (self.options.linear_window / res).ceil() as i32;
         let (px, py, pth) = xy_theta(prior);
@@ -399,6 +408,7 @@ mod tests {
             linear_window: 0.2,
             angular_window: 0.05,
             min_score: 0.0,
+            min_angular_step: 0.0,
         };
         let matcher = CorrelativeMatcher::new(options);
         let truth = pose(0.3, -0.2, 0.4);
@@ -437,6 +447,7 @@ mod tests {
             linear_window: 1.2,
             angular_window: 0.1,
             min_score: 0.0,
+            min_angular_step: 0.0,
         });
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(23);
         for case in 0..12 {

@@ -192,6 +192,7 @@ impl BackEnd {
                 angular_window: options.angular_window,
                 // The bar is applied after refinement; the search only skips hopeless branches.
                 min_score: 0.9 * options.min_score,
+                min_angular_step: 0.0,
             }),
             refiner: GaussNewtonRefiner::new(GaussNewtonOptions {
                 max_shift: 0.2,
