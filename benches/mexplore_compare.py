@@ -10,6 +10,9 @@ transform (pixel frame of B to pixel frame of A, rows counted up as in the ROS g
 turned into metres and judged like mrmap's: a success is within 1 degree, and within 3 cells of
 the coarser map where B's known centroid lands. Pairs of different buildings must not be placed.
 With --ours, mrmap's figures on the same pairs are printed beside, with the ratio of median times.
+With --mrmap BIN, each pair is also aligned by `BIN merge` right after m-explore's turn on it, one
+pair at a time, with MRMAP_THREADS=1 and then with every core (--threads), so that both mergers'
+times are measured pair by pair under the same conditions; the ratios of median times follow.
 Needs numpy, opencv-python-headless<5 and PyYAML (the shared tool's README line).
 """
 import argparse
@@ -18,7 +21,9 @@ import json
 import math
 import os
 import statistics
+import subprocess
 import sys
+import tempfile
 
 import yaml
 
@@ -57,6 +62,23 @@ def judge(res, a_meta, b_meta, case):
     return math.degrees(rot), math.hypot(found[0] - truth[0], found[1] - truth[1])
 
 
+def mrmap_millis(binary, folder, case, threads):
+    """The alignment time (ms) that `mrmap merge` reports for one pair, loading excluded."""
+    with tempfile.TemporaryDirectory() as tmp:
+        report = os.path.join(tmp, "merge.json")
+        done = subprocess.run(
+            [binary, "merge", os.path.join(folder, case["a"]), os.path.join(folder, case["b"]),
+             "--out", os.path.join(tmp, "merged.yaml"), "--json", report],
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+            env={**os.environ, "MRMAP_THREADS": str(threads)},
+        )
+        # Exit code 3: a map was left out (the pair refused), its report written all the same.
+        if done.returncode not in (0, 3):
+            sys.exit(f"{binary} merge {case['a']} {case['b']}: {done.stderr.strip()}")
+        with open(report) as f:
+            return json.load(f)["pairs"][0]["millis"]
+
+
 def table(title, rows, key):
     groups = sorted(set(key(r) for r in rows))
     print(f"{title:<20} {'cases':>5} {'success':>7} {'wrong':>5} {'refused':>7} {'rate':>7} {'median ms':>9}")
@@ -79,6 +101,9 @@ def main():
     ap.add_argument("--tool", default=os.path.join(here, "..", "..", "shared", "tools", "mexplore_merge.py"))
     ap.add_argument("--ours", help="mrmap's --json of the same run, to print beside")
     ap.add_argument("--json", help="write m-explore's outcome per case here")
+    ap.add_argument("--mrmap", help="an mrmap binary: time its alignment of each pair beside m-explore's")
+    ap.add_argument("--threads", type=int, default=os.cpu_count() or 1,
+                    help="with --mrmap: its second timing's MRMAP_THREADS (default: the cores)")
     ap.add_argument("--confidence", type=float, default=1.0,
                     help="m-explore's estimation_confidence (its default 1.0)")
     args = ap.parse_args()
@@ -104,6 +129,9 @@ def main():
             rot, trans = judge(res, a_meta, b_meta, case)
             row.update(rotation_error_deg=rot, translation_error_m=trans)
             row["outcome"] = "success" if rot <= 1.0 and trans <= 3.0 * case["cell"] else "wrong_merge"
+        if args.mrmap:
+            for threads in sorted({1, args.threads}):
+                row[f"mrmap_millis_{threads}"] = mrmap_millis(args.mrmap, args.cases, case, threads)
         rows.append(row)
     print(f"m-explore pipeline (features + RANSAC, confidence {args.confidence}), on the pairs whose SLAM maps hold:")
     table("band", rows, lambda r: r["band"])
@@ -117,6 +145,12 @@ def main():
         ours_ms = statistics.median(r["millis"] for r in ours)
         print(f"median time per pair: mrmap {ours_ms:.1f} ms, m-explore {theirs_ms:.1f} ms "
               f"(mrmap / m-explore = {ours_ms / theirs_ms:.2f})")
+    if args.mrmap:
+        theirs_ms = statistics.median(r["millis"] for r in rows)
+        for threads in sorted({1, args.threads}):
+            ours_ms = statistics.median(r[f"mrmap_millis_{threads}"] for r in rows)
+            print(f"pair by pair, {threads} thread(s): mrmap {ours_ms:.1f} ms, m-explore {theirs_ms:.1f} ms "
+                  f"(mrmap / m-explore = {ours_ms / theirs_ms:.2f})")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1)

@@ -477,12 +477,14 @@ fn align_searching(
             rigid: false,
         };
     };
+    let candidates = pair.candidates(hint);
+    // Refined on the machine's cores, then merged into basins in the candidates' order.
+    let refined = crate::parallel::map(&candidates, |(start, search_fit)| Hypothesis {
+        search_fit: *search_fit,
+        ..pair.refine(start)
+    });
     let mut hypotheses: Vec<Hypothesis> = Vec::new();
-    for (start, search_fit) in pair.candidates(hint) {
-        let h = Hypothesis {
-            search_fit,
-            ..pair.refine(&start)
-        };
+    for h in refined {
         let duplicate = hypotheses.iter_mut().find(|o| {
             (o.transform.translation.vector - h.transform.translation.vector).norm()
                 < 2.0 * pair.coarse
@@ -791,8 +793,6 @@ impl<'a> Pair<'a> {
             (NEAR_WINDOW_M / coarse).ceil() as usize
         };
         let depth = (usize::BITS - (2 * window_cells + 1).leading_zeros()) as usize;
-        let field_coarse = a.field_coarse(depth.min(MAX_DEPTH));
-        let field_fine = a.field_fine();
         // The last refinement runs on the finer input's cells, with B's wall cells at its own
         // size: the coarser map's cells quantise, their mean does not.
         let finest = a
@@ -800,6 +800,8 @@ impl<'a> Pair<'a> {
             .geometry()
             .resolution()
             .min(b.map.geometry().resolution());
+        let field_coarse = a.field_coarse(depth.min(MAX_DEPTH));
+        let field_fine = a.field_fine();
         let field_native = a.field_native(finest);
         let pb_native = evenly(b.walls(Walls::AtOwnCells), NATIVE_POINTS);
 
@@ -870,22 +872,27 @@ impl<'a> Pair<'a> {
             ..*matcher(self.reach, BIN / 2.0).options()
         });
         let separation = (1.0 / self.coarse).ceil() as i32;
-        let rotations = hint
+        let rotations: Vec<f64> = hint
             .filter(|_| self.global)
             .map(|h| xy_theta(&h).2)
             .into_iter()
-            .chain(self.rotations.iter().copied());
-        let mut hits = Vec::new();
-        for phi in rotations {
-            hits.extend(global.best_matches(
+            .chain(self.rotations.iter().copied())
+            .collect();
+        // Each rotation's search is independent of the others: on the machine's cores, the
+        // hits in the rotations' order whatever ran first.
+        let mut hits: Vec<_> = crate::parallel::map(&rotations, |&phi| {
+            global.best_matches(
                 &self.field_coarse,
                 &self.search_c,
                 &pose(self.a_centre.x, self.a_centre.y, phi),
                 &NO_PRIOR,
                 self.options.hypotheses_per_rotation,
                 separation,
-            ));
-        }
+            )
+        })
+        .into_iter()
+        .flatten()
+        .collect();
         if let Some(h) = hint {
             hits.extend(matcher(NEAR_WINDOW_M, NEAR_WINDOW_RAD).best_match(
                 &self.field_coarse,

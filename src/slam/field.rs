@@ -245,10 +245,18 @@ impl LikelihoodField {
                 .chunks_exact_mut(lw)
                 .zip(below.values.chunks_exact(below.width))
             {
-                for (i, o) in out.iter_mut().enumerate() {
-                    let left = i.checked_sub(half).map_or(0.0, |l| row[l]);
-                    let right = row.get(i).copied().unwrap_or(0.0);
-                    *o = left.max(right);
+                // Three runs, so that each loop vectorises: no left neighbour, both, no right
+                // one (outside the field counts as 0).
+                let (head, rest) = out.split_at_mut(half);
+                let (both, tail) = rest.split_at_mut(row.len() - half);
+                for (o, r) in head.iter_mut().zip(row) {
+                    *o = 0.0f32.max(*r);
+                }
+                for ((o, l), r) in both.iter_mut().zip(row).zip(&row[half..]) {
+                    *o = l.max(*r);
+                }
+                for (o, l) in tail.iter_mut().zip(&row[row.len() - half..]) {
+                    *o = l.max(0.0);
                 }
             }
             let mut values = vec![0.0f32; lw * lh];
