@@ -208,6 +208,64 @@ fn a_chain_of_three_maps_merges_in_the_first_maps_frame() {
     assert_eq!(merged.geometry.resolution(), 0.02);
 }
 
+/// The rotations' global searches and the candidates' refinements run on the machine's cores:
+/// what a merge finds must not depend on how many threads ran them or which finished first.
+#[test]
+fn a_merge_finds_the_same_on_one_thread_and_on_several() {
+    let Some(cave) = cave() else {
+        return;
+    };
+    let env = TestEnv::new();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let frames = [
+        pose(1.5, 1.0, 0.3),
+        pose(7.0, 7.5, 2.1) * pose(-4.5, -4.5, 0.0),
+        pose(9.0, 3.0, -1.0) * pose(-4.5, -4.5, 0.0),
+    ];
+    let names: Vec<String> = (0..3)
+        .map(|i| {
+            let v = cut_view(&cave, &frames[i], (9.0, 9.0), 0.05, &mut rng);
+            save(&env, &format!("m{i}.yaml"), &v)
+        })
+        .collect();
+    let mut reports = Vec::new();
+    for threads in ["1", "4"] {
+        let (out, json) = (
+            format!("{threads}/merged.yaml"),
+            format!("{threads}/report.json"),
+        );
+        let r = env.run_with(
+            &[
+                "merge", &names[0], &names[1], &names[2], "--out", &out, "--json", &json,
+            ],
+            &[("MRMAP_THREADS", threads)],
+        );
+        assert!(r.code == 0 || r.code == 3, "{}{}", r.stdout, r.stderr);
+        let mut report: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(env.path().join(&json)).unwrap()).unwrap();
+        // Timings aside, everything is compared.
+        for pair in report["pairs"].as_array_mut().unwrap() {
+            pair.as_object_mut().unwrap().remove("millis");
+        }
+        report.as_object_mut().unwrap().remove("output");
+        let image = std::fs::read(env.path().join(format!("{threads}/merged.pgm"))).unwrap();
+        reports.push((report, image));
+    }
+    let aligned = reports[0].0["pairs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|p| p["status"] == "aligned")
+        .count();
+    assert!(
+        aligned >= 2,
+        "too few pairs aligned to compare: {}",
+        reports[0].0
+    );
+    assert_eq!(reports[0].0, reports[1].0, "the reports differ");
+    assert!(reports[0].1 == reports[1].1, "the merged maps differ");
+}
+
 #[test]
 fn an_unrelated_map_gives_exit_code_3_and_the_rest_is_still_merged() {
     let Some(cave) = cave() else {
