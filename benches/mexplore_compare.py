@@ -136,17 +136,16 @@ def main():
     print(f"m-explore pipeline (features + RANSAC, confidence {args.confidence}), on the pairs whose SLAM maps hold:")
     table("band", rows, lambda r: r["band"])
     table("building", rows, lambda r: "different buildings" if r["band"] == "different buildings" else r["building"])
+    theirs_ms = statistics.median(r["millis"] for r in rows)
     if args.ours:
         with open(args.ours) as f:
             ours = [c for c in json.load(f)["cases"] if not c["broken"]]
         print("mrmap, the same pairs:")
         table("band", ours, lambda r: r["band"])
-        theirs_ms = statistics.median(r["millis"] for r in rows)
         ours_ms = statistics.median(r["millis"] for r in ours)
         print(f"median time per pair: mrmap {ours_ms:.1f} ms, m-explore {theirs_ms:.1f} ms "
               f"(mrmap / m-explore = {ours_ms / theirs_ms:.2f})")
     if args.mrmap:
-        theirs_ms = statistics.median(r["millis"] for r in rows)
         for threads in sorted({1, args.threads}):
             ours_ms = statistics.median(r[f"mrmap_millis_{threads}"] for r in rows)
             print(f"pair by pair, {threads} thread(s): mrmap {ours_ms:.1f} ms, m-explore {theirs_ms:.1f} ms "

@@ -134,25 +134,32 @@ fn save(env: &TestEnv, name: &str, grid: &OccupancyGrid) -> String {
     name.to_string()
 }
 
+/// 9 × 9 m views of `source` at 0.05 m with frames `frames`, saved as `m0.yaml`, `m1.yaml`, …
+fn save_views(env: &TestEnv, source: &OccupancyGrid, frames: &[Pose2], seed: u64) -> Vec<String> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    frames
+        .iter()
+        .enumerate()
+        .map(|(i, frame)| {
+            let v = cut_view(source, frame, (9.0, 9.0), 0.05, &mut rng);
+            save(env, &format!("m{i}.yaml"), &v)
+        })
+        .collect()
+}
+
 #[test]
 fn a_chain_of_three_maps_merges_in_the_first_maps_frame() {
     let Some(cave) = cave() else {
         return;
     };
     let env = TestEnv::new();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
     // Three 9 × 9 m views along the cave's diagonal; B overlaps both others.
     let frames = [
         pose(1.0, 1.0, 0.0),
         pose(7.0, 7.5, 1.2) * pose(-4.5, -4.5, 0.0),
         pose(11.5, 12.0, -2.0) * pose(-4.5, -4.5, 0.0),
     ];
-    let names: Vec<String> = (0..3)
-        .map(|i| {
-            let v = cut_view(&cave, &frames[i], (9.0, 9.0), 0.05, &mut rng);
-            save(&env, &format!("m{i}.yaml"), &v)
-        })
-        .collect();
+    let names = save_views(&env, &cave, &frames, 5);
     let r = env.run(&[
         "merge",
         &names[0],
@@ -216,18 +223,12 @@ fn a_merge_finds_the_same_on_one_thread_and_on_several() {
         return;
     };
     let env = TestEnv::new();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     let frames = [
         pose(1.5, 1.0, 0.3),
         pose(7.0, 7.5, 2.1) * pose(-4.5, -4.5, 0.0),
         pose(9.0, 3.0, -1.0) * pose(-4.5, -4.5, 0.0),
     ];
-    let names: Vec<String> = (0..3)
-        .map(|i| {
-            let v = cut_view(&cave, &frames[i], (9.0, 9.0), 0.05, &mut rng);
-            save(&env, &format!("m{i}.yaml"), &v)
-        })
-        .collect();
+    let names = save_views(&env, &cave, &frames, 11);
     let mut reports = Vec::new();
     for threads in ["1", "4"] {
         let (out, json) = (

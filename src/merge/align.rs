@@ -793,6 +793,8 @@ impl<'a> Pair<'a> {
             (NEAR_WINDOW_M / coarse).ceil() as usize
         };
         let depth = (usize::BITS - (2 * window_cells + 1).leading_zeros()) as usize;
+        let field_coarse = a.field_coarse(depth.min(MAX_DEPTH));
+        let field_fine = a.field_fine();
         // The last refinement runs on the finer input's cells, with B's wall cells at its own
         // size: the coarser map's cells quantise, their mean does not.
         let finest = a
@@ -800,8 +802,6 @@ impl<'a> Pair<'a> {
             .geometry()
             .resolution()
             .min(b.map.geometry().resolution());
-        let field_coarse = a.field_coarse(depth.min(MAX_DEPTH));
-        let field_fine = a.field_fine();
         let field_native = a.field_native(finest);
         let pb_native = evenly(b.walls(Walls::AtOwnCells), NATIVE_POINTS);
 
@@ -868,8 +868,10 @@ impl<'a> Pair<'a> {
     /// in B's open space scores as well there.
     fn candidates(&self, hint: Option<Pose2>) -> Vec<(Pose2, f64)> {
         let global = CorrelativeMatcher::new(CorrelativeOptions {
+            linear_window: self.reach,
+            angular_window: BIN / 2.0,
+            min_score: 0.0,
             min_angular_step: GLOBAL_STEP,
-            ..*matcher(self.reach, BIN / 2.0).options()
         });
         let separation = (1.0 / self.coarse).ceil() as i32;
         let rotations: Vec<f64> = hint
