@@ -196,8 +196,8 @@ pub struct SlamSpec {
     /// lines (real logs want 1.5, the default of `mrmap slam`).
     pub field_sigma_cells: f64,
     /// Close loops (a pose graph over the scans, closures against submaps, the published map
-    /// rebuilt from the optimised poses). Default false (experimental, as `mrmap slam
-    /// --loop-closure`).
+    /// rebuilt from the optimised poses), as `mrmap slam` does unless `--no-loop-closure`. Default
+    /// false: on classroom-two it costs robot_0's map F1 (0.97 → 0.80).
     pub loop_closure: bool,
 }
 

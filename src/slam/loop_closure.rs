@@ -50,10 +50,9 @@ pub struct LoopClosureOptions {
     pub search_range_m: f64,
     /// Points the search uses at most. Default 120.
     pub search_points: usize,
-    /// σ of the front end's consecutive matches, translation (m). Default 0.02 m.
-    pub sequential_sigma_m: f64,
-    /// σ of the front end's consecutive matches, rotation (rad). Default 0.5°.
-    pub sequential_sigma_rad: f64,
+    /// How far the front end's placement of a scan relative to the one before may be off: its
+    /// error grows with the step, as odometry's does.
+    pub sequential: StepUncertainty,
     /// σ of a closure along its best-determined direction (m). Default 0.05 m.
     pub closure_sigma_m: f64,
     /// A new closure farther than this from satisfied (σ) makes the graph optimise now; closer
@@ -83,14 +82,60 @@ impl Default for LoopClosureOptions {
             min_score: 0.6,
             search_range_m: 15.0,
             search_points: 120,
-            sequential_sigma_m: 0.02,
-            sequential_sigma_rad: 0.5f64.to_radians(),
+            sequential: StepUncertainty::default(),
             closure_sigma_m: 0.05,
             optimize_sigmas: 3.0,
             optimize_every_closures: 20,
             reject_sigmas: 6.0,
             optimizer: OptimizerOptions::default(),
         }
+    }
+}
+
+/// The standard deviations of a consecutive match's error, growing with the step it measures.
+///
+/// Scans come 3 cm apart in the simulator at 10 Hz and 0.5–1 m apart in the corrected CARMEN logs,
+/// so a σ per scan is wrong for one or the other: per scan, the 0.02 m and 0.5° that suit the logs'
+/// steps let a chain of a thousand simulator scans bend by metres, and a wrong closure then pulls
+/// it there (in `simple.world`'s cave, 79 of 473 closures lay 0.3 m or more off the truth, and the
+/// trajectory ended 1.5 m off). The defaults give the logs' typical 0.7 m step about the old 0.02 m
+/// and 0.5°, and the simulator's 3 cm step 0.003 m and 0.07°, near what its front end achieves (an
+/// RPE over 1 m, about 30 scans, of 0.015 m and 0.17°).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepUncertainty {
+    /// Translation σ of a step of no motion (m). Default 0.002 m.
+    pub still_m: f64,
+    /// Translation σ added per metre of the step. Default 0.025.
+    pub per_metre_m: f64,
+    /// Rotation σ of a step of no motion (rad). Default 0.05°.
+    pub still_rad: f64,
+    /// Rotation σ added per metre of the step (rad/m). Default 0.5°/m.
+    pub per_metre_rad: f64,
+    /// Rotation σ added per radian turned. Default 0.01.
+    pub per_radian_rad: f64,
+}
+
+impl Default for StepUncertainty {
+    fn default() -> Self {
+        Self {
+            still_m: 0.002,
+            per_metre_m: 0.025,
+            still_rad: 0.05f64.to_radians(),
+            per_metre_rad: 0.5f64.to_radians(),
+            per_radian_rad: 0.01,
+        }
+    }
+}
+
+impl StepUncertainty {
+    /// The σ of translation (m) and rotation (rad) of the step `relative`.
+    pub fn sigmas(&self, relative: &Pose2) -> (f64, f64) {
+        let metres = relative.translation.vector.norm();
+        let turned = relative.rotation.angle().abs();
+        (
+            self.still_m + self.per_metre_m * metres,
+            self.still_rad + self.per_metre_rad * metres + self.per_radian_rad * turned,
+        )
     }
 }
 
@@ -258,13 +303,9 @@ impl BackEnd {
             None => 0.0,
             Some(prev) => {
                 let relative = self.graph.pose(prev).inverse() * estimate;
+                let (sigma_m, sigma_rad) = self.options.sequential.sigmas(&relative);
                 self.graph.add_constraint(Constraint::with_sigmas(
-                    prev,
-                    index,
-                    relative,
-                    self.options.sequential_sigma_m,
-                    self.options.sequential_sigma_rad,
-                    false,
+                    prev, index, relative, sigma_m, sigma_rad, false,
                 ));
                 self.scans[prev].travel
                     + relative.translation.vector.norm()
@@ -618,6 +659,66 @@ mod tests {
             assert!(
                 map_after > map_before + 0.2,
                 "{drift_deg}°: walls within a cell of the truth {map_before} → {map_after}"
+            );
+        }
+    }
+
+    /// A straight chain of `steps` steps of `step_m`, each weighted by `sigmas`, and one closure
+    /// from its first node to its last that puts the last `offset_m` farther along. Returns how
+    /// far the optimum moved the last node and whether the closure was dropped.
+    fn stretched_chain(
+        steps: usize,
+        step_m: f64,
+        offset_m: f64,
+        sigmas: impl Fn(&Pose2) -> (f64, f64),
+    ) -> (f64, bool) {
+        let mut graph = PoseGraph::new();
+        let step = pose(step_m, 0.0, 0.0);
+        let (sigma_m, sigma_rad) = sigmas(&step);
+        graph.add_node(&Pose2::identity());
+        for i in 1..=steps {
+            graph.add_node(&pose(i as f64 * step_m, 0.0, 0.0));
+            graph.add_constraint(Constraint::with_sigmas(
+                i - 1,
+                i,
+                step,
+                sigma_m,
+                sigma_rad,
+                false,
+            ));
+        }
+        let claimed = pose(steps as f64 * step_m + offset_m, 0.0, 0.0);
+        graph.add_constraint(Constraint::with_sigmas(
+            0,
+            steps,
+            claimed,
+            0.05,
+            0.5f64.to_radians(),
+            true,
+        ));
+        let options = LoopClosureOptions::default();
+        let (_, rejected) = graph.optimize_rejecting(&options.optimizer, options.reject_sigmas);
+        let moved = position(&graph.pose(steps)).x - steps as f64 * step_m;
+        (moved, !rejected.is_empty())
+    }
+
+    #[test]
+    fn a_long_chain_of_short_steps_holds_against_a_closure_metres_off() {
+        let model = StepUncertainty::default();
+        let per_step = |s: &Pose2| model.sigmas(s);
+        // 30 m in the simulator's 3 cm steps, and a closure that slides the scan 2.6 m along a
+        // wall, as in the cave.
+        let (moved, dropped) = stretched_chain(1000, 0.03, 2.6, per_step);
+        assert!(dropped && moved.abs() < 0.01, "moved {moved} m");
+        // A σ per scan, whatever the step, lets the same chain give way.
+        let (moved, dropped) = stretched_chain(1000, 0.03, 2.6, |_| (0.02, 0.5f64.to_radians()));
+        assert!(!dropped && moved > 2.0, "per scan: moved {moved} m");
+        // Drift a front end does make over 30 m is corrected, in short steps or long ones.
+        for (steps, step_m, offset_m) in [(1000, 0.03, 0.1), (40, 0.75, 0.3), (60, 0.5, -0.25)] {
+            let (moved, dropped) = stretched_chain(steps, step_m, offset_m, per_step);
+            assert!(
+                !dropped && moved / offset_m > 0.6,
+                "{steps} steps of {step_m} m, closure {offset_m} m off: moved {moved} m"
             );
         }
     }
