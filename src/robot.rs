@@ -47,7 +47,10 @@ impl RobotAgent {
         Self {
             index,
             name: spec.name.clone(),
-            slam: GridSlam::new(SlamOptions::from_spec(&spec.slam), layout),
+            slam: GridSlam::new(
+                SlamOptions::from_spec(&spec.slam).with_declared_odometry(&spec.odometry),
+                layout,
+            ),
             layout,
             mutual_detection: spec.fiducial.is_some(),
             sightings: Vec::new(),

@@ -89,11 +89,13 @@ fn simple_world_robots_wander_ten_minutes_and_map_the_cave() {
     );
     let r = report(&env.path().join("res"));
     for robot in r["robots"].as_array().unwrap() {
-        let f1 = robot["map"]["occupied_tol2"]["f1"].as_f64().unwrap();
+        // The pioneers localise by "gps", exact odometry, and their SLAM is told so: issue #20
+        // asks for occupied F1 (1 cell) of 0.9 (0.80 when matching could slide them along walls).
+        let f1 = robot["map"]["occupied_tol1"]["f1"].as_f64().unwrap();
         let ate = robot["slam"]["ate"]["rmse_m"].as_f64().unwrap();
         assert!(
-            f1 > 0.85 && ate < 0.15,
-            "{}: F1 (2 cells) {f1}, ATE {ate}",
+            f1 >= 0.9 && ate < 0.05,
+            "{}: F1 (1 cell) {f1}, ATE {ate}",
             robot["name"]
         );
     }

@@ -4,7 +4,7 @@
 //! It starts from the correlative matcher's lattice pose and reaches sub-cell, sub-step precision.
 
 use super::field::LikelihoodField;
-use crate::pose::{Pose2, pose, xy_theta};
+use crate::pose::{Pose2, normalize_angle, pose, xy_theta};
 use nalgebra::{Matrix2, Matrix3, Point2, Vector3};
 
 /// Iteration limits.
@@ -35,6 +35,16 @@ impl Default for GaussNewtonOptions {
     }
 }
 
+/// A Gaussian belief about a pose: its mean and the information (inverse covariance) of
+/// (x, y, θ), in the cost's units (a residual of the field counts 1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PosePrior {
+    /// The pose believed.
+    pub mean: Pose2,
+    /// Information of (x, y, θ) about it.
+    pub information: Matrix3<f64>,
+}
+
 /// The refiner.
 #[derive(Debug, Clone)]
 pub struct GaussNewtonRefiner {
@@ -62,6 +72,19 @@ impl GaussNewtonRefiner {
 
     /// The refined pose, never worse (by the interpolated score) than `start`.
     pub fn refine(&self, field: &LikelihoodField, points: &[Point2<f64>], start: &Pose2) -> Pose2 {
+        self.refine_with_prior(field, points, start, None)
+    }
+
+    /// As [`Self::refine`], the cost adding `prior`'s quadratic pull towards its pose: the motion
+    /// model's word on where the scan was taken, which a field's gradient along a wall does not
+    /// otherwise hear.
+    pub fn refine_with_prior(
+        &self,
+        field: &LikelihoodField,
+        points: &[Point2<f64>],
+        start: &Pose2,
+        prior: Option<&PosePrior>,
+    ) -> Pose2 {
         let geo = field.geometry();
         let inv_res = 1.0 / geo.resolution();
         let (x0, y0, th0) = xy_theta(start);
@@ -86,6 +109,13 @@ impl GaussNewtonRefiner {
                 h += jac * jac.transpose();
                 g += jac * residual;
                 cost += residual * residual;
+            }
+            if let Some(prior) = prior {
+                let (mx, my, mth) = xy_theta(&prior.mean);
+                let off = Vector3::new(mx - state.x, my - state.y, normalize_angle(mth - state.z));
+                h += prior.information;
+                g += prior.information * off;
+                cost += off.dot(&(prior.information * off));
             }
             if self.options.stop_when_cost_rises && cost >= last_cost {
                 state = previous;
@@ -190,6 +220,49 @@ mod tests {
                 assert!((x - 3.0).hypot(y - 2.8) < 0.005, "{r:?}");
                 assert!(angle_distance(th, 0.3) < 0.002);
             }
+        }
+    }
+
+    #[test]
+    fn along_a_corridor_the_prior_decides_what_the_walls_cannot() {
+        // Walls along x at y = 2 and y = 4, 6 m long; the scan sees 2 m of each from (3, 3).
+        let geo = GridGeometry::new(0.05, pose(0.0, 0.0, 0.0), 120, 120).unwrap();
+        let mut states = vec![CellState::Free; geo.len()];
+        for c in 0..120 {
+            for r in [40, 80] {
+                states[geo.index(c, r)] = CellState::Occupied;
+            }
+        }
+        let map = OccupancyGrid::from_states(geo, &states);
+        let field = LikelihoodField::of_map(&map, 1.5, 0);
+        let truth = pose(3.0, 3.0, 0.0);
+        let points: Vec<Point2<f64>> = (0..geo.len())
+            .filter(|i| states[*i] == CellState::Occupied)
+            .map(|i| geo.col_row(i))
+            .filter(|&(c, _)| (40..80).contains(&c))
+            .map(|(c, r)| truth.inverse_transform_point(&geo.cell_center(c, r)))
+            .collect();
+        let refiner = GaussNewtonRefiner::new(GaussNewtonOptions::default());
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        for _ in 0..10 {
+            let along =
+                rng.random_range(0.03..0.08) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+            let start = pose(3.0 + along, 3.0 + rng.random_range(-0.03..0.03), 0.0);
+            // Alone, the walls fix y and leave x where it started.
+            let (x, y, _) = xy_theta(&refiner.refine(&field, &points, &start));
+            assert!((y - 3.0).abs() < 0.005 && (x - start.translation.x).abs() < 0.01);
+            // Odometry believing the truth to 2 cm brings x back, and leaves y to the walls.
+            let information = 0.5 * points.len() as f64 / 0.02f64.powi(2);
+            let prior = PosePrior {
+                mean: truth,
+                information: Matrix3::from_diagonal(&Vector3::new(information, information, 1.0)),
+            };
+            let (x, y, _) =
+                xy_theta(&refiner.refine_with_prior(&field, &points, &start, Some(&prior)));
+            assert!(
+                (x - 3.0).abs() < 0.005 && (y - 3.0).abs() < 0.005,
+                "{x} {y} from {start:?}"
+            );
         }
     }
 }

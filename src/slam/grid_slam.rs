@@ -5,12 +5,12 @@
 
 use super::correlative::{CorrelativeMatcher, CorrelativeOptions, MotionPrior};
 use super::field::LikelihoodField;
-use super::gauss_newton::{GaussNewtonOptions, GaussNewtonRefiner};
+use super::gauss_newton::{GaussNewtonOptions, GaussNewtonRefiner, PosePrior};
 use super::insert::{Beam, InsertOptions, ScanInserter};
 use super::loop_closure::{BackEnd, BackEndStats, Closure, LoopClosureOptions};
 use crate::grid::{GridGeometry, OccupancyGrid};
 use crate::pose::{Pose2, pose, position, xy_theta};
-use nalgebra::Point2;
+use nalgebra::{Matrix3, Point2, Vector3};
 use std::sync::OnceLock;
 
 /// How big the map is.
@@ -90,6 +90,10 @@ pub struct OdometryUncertainty {
     /// field value stands for a whole scan, so a full-strength prior would outvote it. Default 0.1:
     /// a tie-breaker that holds a pose along a corridor, too weak to override a clear fit.
     pub weight: f64,
+    /// Whether the Gauss–Newton refinement hears the prior too. Default false: where odometry
+    /// drifts (classroom-two's robots, 0.5–0.8 m over the run), its pull at these widths cost
+    /// robot_1 0.02 m of ATE and the merged map 0.12 of F1.
+    pub refinement: bool,
 }
 
 impl Default for OdometryUncertainty {
@@ -102,11 +106,44 @@ impl Default for OdometryUncertainty {
             floor_m: 0.05,
             floor_rad: 2f64.to_radians(),
             weight: 0.1,
+            refinement: false,
         }
     }
 }
 
 impl OdometryUncertainty {
+    /// Odometry that reports the robot's pose exactly (Stage's `localization "gps"`): a narrow
+    /// prior (1 mm and 0.05° for numerical sanity) that the refinement hears as well, so matching
+    /// cannot slide the pose along a wall.
+    pub fn exact() -> Self {
+        Self {
+            m_per_m: 0.0,
+            m_per_rad: 0.0,
+            rad_per_rad: 0.0,
+            rad_per_m: 0.0,
+            floor_m: 0.001,
+            floor_rad: 0.05f64.to_radians(),
+            refinement: true,
+            ..Self::default()
+        }
+    }
+
+    /// The refinement's pull towards `predicted`, for a scan of `points` points after the odometry
+    /// motion `delta`: the search's prior as a cost. The search multiplies the mean fit by
+    /// exp(−½ (d/σ)²); the refinement's cost sums a residual per point, so the prior counts once per
+    /// point too.
+    pub fn refinement_prior(&self, predicted: &Pose2, delta: &Pose2, points: usize) -> PosePrior {
+        let widths = self.prior_for(delta);
+        let (it, ir) = (
+            0.5 * points as f64 / widths.sigma_m.powi(2),
+            0.5 * points as f64 / widths.sigma_rad.powi(2),
+        );
+        PosePrior {
+            mean: *predicted,
+            information: Matrix3::from_diagonal(&Vector3::new(it, it, ir)),
+        }
+    }
+
     /// The prior's widths for an odometry motion `delta`.
     pub fn prior_for(&self, delta: &Pose2) -> MotionPrior {
         let t = delta.translation.vector.norm();
@@ -371,6 +408,11 @@ impl GridSlam {
         let prior = self.options.odometry.prior_for(&delta);
         self.last_odometry = Some(*odometry);
         self.collect_points(ranges, ignore);
+        let pull = self.options.odometry.refinement.then(|| {
+            self.options
+                .odometry
+                .refinement_prior(&predicted, &delta, self.points.len())
+        });
         if self.map.is_none() {
             self.map = Some(self.initial_map(&predicted));
         }
@@ -400,7 +442,9 @@ impl GridSlam {
         {
             // Hector's way first: a local refinement from the odometry prediction. Only when that
             // does not fit well does the (much dearer) correlative search look further.
-            let local = self.refiner.refine(field, &self.points, &predicted);
+            let local =
+                self.refiner
+                    .refine_with_prior(field, &self.points, &predicted, pull.as_ref());
             let local_score = GaussNewtonRefiner::score(field, &self.points, &local);
             if local_score >= self.options.local_accept_score {
                 (estimate, score) = (local, Some(local_score));
@@ -413,7 +457,9 @@ impl GridSlam {
                 self.matcher
                     .best_match(field, &self.search_points, &predicted, &prior)
             } {
-                let refined = self.refiner.refine(field, &self.points, &m.pose);
+                let refined =
+                    self.refiner
+                        .refine_with_prior(field, &self.points, &m.pose, pull.as_ref());
                 let refined_score = GaussNewtonRefiner::score(field, &self.points, &refined);
                 (estimate, score) = if refined_score >= local_score {
                     (refined, Some(refined_score))
@@ -435,7 +481,9 @@ impl GridSlam {
                 );
                 if let Some(m) = matcher.best_match(field, &self.search_points, &predicted, &prior)
                 {
-                    let refined = self.refiner.refine(field, &self.points, &m.pose);
+                    let refined =
+                        self.refiner
+                            .refine_with_prior(field, &self.points, &m.pose, pull.as_ref());
                     let refined_score = GaussNewtonRefiner::score(field, &self.points, &refined);
                     if score.is_none_or(|s| refined_score >= s + wide.margin) {
                         (estimate, score) = (refined, Some(refined_score));
@@ -839,6 +887,21 @@ impl SlamOptions {
                 ..defaults.correlative
             },
             ..defaults
+        }
+    }
+
+    /// These options told what the robot's odometry is declared to be: odometry declared free of
+    /// noise (a Stage robot's `localization "gps"`) is [`OdometryUncertainty::exact`]; any other
+    /// keeps the default widths, which are GMapping's and wider than any declared noise.
+    pub fn with_declared_odometry(self, noise: &crate::scenario::OdometryNoise) -> Self {
+        let exact = [noise.alpha1, noise.alpha2, noise.alpha3, noise.alpha4] == [0.0; 4];
+        Self {
+            odometry: if exact {
+                OdometryUncertainty::exact()
+            } else {
+                self.odometry
+            },
+            ..self
         }
     }
 
