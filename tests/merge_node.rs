@@ -204,6 +204,14 @@ fn the_node_merges_maps_cyclone_dds_publishes_and_drops_what_is_not_a_map() {
         "{counts}\n{node_log}"
     );
     assert!(node_log.contains("robot_bad: dropped"), "{node_log}");
+    // The ROS 2 graph knows the node, and that it is the one publishing /map and /tf: the
+    // announcement `ros2 node list` reads holds the writers DDS discovery reports.
+    let graph = &seen["graph"];
+    assert_eq!(graph["nodes"], json!(["/mrmap_merge_node"]), "{graph}");
+    for topic in ["/map", "/tf"] {
+        assert_eq!(graph["topic_nodes"][topic], "/mrmap_merge_node", "{graph}");
+    }
+    assert_eq!(graph["unlisted_topics"], json!([]), "{graph}");
     assert!(node_log.contains("robot_0 + robot_1: valid"), "{node_log}");
     // Every malformed map was counted and dropped, none taken.
     let summary = node_log
@@ -443,6 +451,13 @@ fn a_run_published_live_reaches_cyclone_dds_as_the_run_records_it() {
     );
     assert_eq!(seen["clock_ordered"], true);
     assert!(seen["global_maps"].as_u64().unwrap() >= 1);
+    // One ROS 2 node publishes the whole run, every one of its topics announced as its own.
+    let graph = &seen["graph"];
+    assert_eq!(graph["nodes"], json!(["/mrmap_sim"]), "{graph}");
+    for topic in ["/clock", "/robot_0/scan", "/robot_1/odom", "/robot_0/map"] {
+        assert_eq!(graph["topic_nodes"][topic], "/mrmap_sim", "{graph}");
+    }
+    assert_eq!(graph["unlisted_topics"], json!([]), "{graph}");
     for (k, name) in ["robot_0", "robot_1"].iter().enumerate() {
         let got = &seen["robots"][name];
         let scans = report["robots"][k]["scans"].as_u64().unwrap();

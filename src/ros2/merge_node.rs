@@ -488,7 +488,10 @@ struct Node {
 
 impl Node {
     fn start(options: &NodeOptions) -> crate::Result<Self> {
-        let wire = Wire::join(options.domain)?;
+        let wire = Wire::join(
+            options.domain,
+            crate::ros2::graph::NodeName::new("/", "mrmap_merge_node"),
+        )?;
         let mut node = Self {
             map_out: wire.writer("/map", Qos::Latched)?,
             tf_out: wire.writer("/tf", Qos::Reliable)?,

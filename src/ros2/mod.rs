@@ -7,6 +7,7 @@ pub mod bag_maps;
 pub mod bag_scans;
 pub mod bag_writer;
 pub mod cdr;
+pub mod graph;
 #[cfg(feature = "ros2")]
 pub mod merge_node;
 pub mod msgs;

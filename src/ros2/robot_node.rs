@@ -289,7 +289,10 @@ struct RobotNode {
 
 impl RobotNode {
     fn start(options: RobotOptions) -> Result<Self> {
-        let mut sink = WireSink::join(options.domain)?;
+        let mut sink = WireSink::join(
+            options.domain,
+            crate::ros2::graph::NodeName::new(&options.name, "mrmap_robot"),
+        )?;
         let name = &options.name;
         let map_topic = format!("/{name}/map");
         sink.declare::<OccupancyGridMsg>(&map_topic, Qos::Latched)?;

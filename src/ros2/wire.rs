@@ -9,11 +9,13 @@
 
 use super::bag_writer::Qos;
 use super::cdr::CdrError;
+use super::graph::{self, NodeName};
 use super::msgs::RosMessage;
 use rustdds::no_key::{Decode, DefaultDecoder, DeserializerAdapter, SerializerAdapter};
 use rustdds::policy::{Durability, History, Reliability};
 use rustdds::{
-    DomainParticipant, QosPolicies, QosPolicyBuilder, RepresentationIdentifier, TopicKind,
+    DomainParticipant, QosPolicies, QosPolicyBuilder, RTPSEntity, RepresentationIdentifier,
+    TopicKind,
 };
 use std::marker::PhantomData;
 
@@ -147,16 +149,21 @@ impl SerializerAdapter<RawCdr> for RawCdrAdapter {
     }
 }
 
-/// A DDS participant in one domain, with a publisher and a subscriber for ROS 2 topics.
+/// A DDS participant in one domain, with a publisher and a subscriber for ROS 2 topics: one ROS 2
+/// node, announced to the ROS 2 graph ([`super::graph`]) with every reader and writer it makes.
 pub struct Wire {
     participant: DomainParticipant,
     publisher: rustdds::Publisher,
     subscriber: rustdds::Subscriber,
+    gid_bytes: usize,
+    announcer: rustdds::no_key::DataWriter<RawCdr, RawCdrAdapter>,
+    /// The node, with the GUIDs of its readers and writers, as announced.
+    entities: std::sync::Mutex<graph::NodeEntities>,
 }
 
 impl Wire {
-    /// Joins DDS domain `domain` (ROS_DOMAIN_ID).
-    pub fn join(domain: u16) -> Result<Self, WireError> {
+    /// Joins DDS domain `domain` (ROS_DOMAIN_ID) as ROS 2 node `node`.
+    pub fn join(domain: u16, node: NodeName) -> Result<Self, WireError> {
         log_middleware_from_env();
         let participant =
             DomainParticipant::new(domain).map_err(|e| wire_error("joining the domain", e))?;
@@ -167,11 +174,66 @@ impl Wire {
         let subscriber = participant
             .create_subscriber(&default)
             .map_err(|e| wire_error("a subscriber", e))?;
-        Ok(Self {
+        // As rmw_dds_common makes it: reliable, transient local, the last announcement only.
+        let policies = qos(Qos::Latched);
+        let topic = participant
+            .create_topic(
+                graph::TOPIC.to_string(),
+                graph::TYPE.to_string(),
+                &policies,
+                TopicKind::NoKey,
+            )
+            .map_err(|e| wire_error("topic ros_discovery_info", e))?;
+        let announcer = publisher
+            .create_datawriter_no_key::<RawCdr, RawCdrAdapter>(&topic, Some(policies))
+            .map_err(|e| wire_error("a writer of ros_discovery_info", e))?;
+        let wire = Self {
             participant,
             publisher,
             subscriber,
-        })
+            gid_bytes: graph::gid_bytes(std::env::var("ROS_DISTRO").ok().as_deref()),
+            announcer,
+            entities: std::sync::Mutex::new(graph::NodeEntities {
+                node,
+                readers: Vec::new(),
+                writers: Vec::new(),
+            }),
+        };
+        wire.announce()?;
+        Ok(wire)
+    }
+
+    /// Publishes the node and its entities as they are now (each announcement replaces the last).
+    fn announce(&self) -> Result<(), WireError> {
+        let node = self
+            .entities
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner())
+            .clone();
+        let info = graph::ParticipantEntities {
+            participant: self.participant.guid().to_bytes(),
+            nodes: vec![node],
+        };
+        self.announcer
+            .write(RawCdr(info.to_cdr(self.gid_bytes)), None)
+            .map_err(|e| wire_error("publishing on ros_discovery_info", e))
+    }
+
+    /// Adds an entity to the node's and announces the node again.
+    fn joined(&self, guid: rustdds::GUID, writer: bool) -> Result<(), WireError> {
+        {
+            let mut entities = self
+                .entities
+                .lock()
+                .unwrap_or_else(|poisoned| poisoned.into_inner());
+            let list = if writer {
+                &mut entities.writers
+            } else {
+                &mut entities.readers
+            };
+            list.push(guid.to_bytes());
+        }
+        self.announce()
     }
 
     fn topic<M: RosMessage>(
@@ -199,6 +261,7 @@ impl Wire {
             .publisher
             .create_datawriter_no_key::<RawCdr, RawCdrAdapter>(&topic, Some(policies))
             .map_err(|e| wire_error(&format!("a writer of {name}"), e))?;
+        self.joined(inner.guid(), true)?;
         Ok(Writer {
             name: name.to_string(),
             inner,
@@ -214,6 +277,7 @@ impl Wire {
             .subscriber
             .create_datareader_no_key::<RawCdr, RawCdrAdapter>(&topic, Some(policies))
             .map_err(|e| wire_error(&format!("a reader of {name}"), e))?;
+        self.joined(inner.guid(), false)?;
         Ok(Reader {
             name: name.to_string(),
             inner,
@@ -315,9 +379,9 @@ impl<M: RosMessage> TopicWriter for Writer<M> {
 }
 
 impl WireSink {
-    /// Publishes in DDS domain `domain`.
-    pub fn join(domain: u16) -> Result<Self, WireError> {
-        let wire = Wire::join(domain)?;
+    /// Publishes in DDS domain `domain`, as ROS 2 node `node`.
+    pub fn join(domain: u16, node: NodeName) -> Result<Self, WireError> {
+        let wire = Wire::join(domain, node)?;
         Ok(Self {
             wire,
             writers: Default::default(),

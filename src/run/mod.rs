@@ -114,7 +114,10 @@ fn wire_session(
     #[cfg(feature = "ros2")]
     {
         use std::time::Duration;
-        let sink = crate::ros2::wire::WireSink::join(live.domain)?;
+        let sink = crate::ros2::wire::WireSink::join(
+            live.domain,
+            crate::ros2::graph::NodeName::new("/", "mrmap_sim"),
+        )?;
         let session = SessionBag::new(sink, scenario, starts)?;
         // The subscribers already listening get the run from its first step, not from whenever
         // discovery happens to match them; with none, this costs half a second.

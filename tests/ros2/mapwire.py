@@ -13,6 +13,10 @@ cells, and how many /map and /tf messages arrived after the flood ended.
 run-check: SPEC names the domain, the robots and how long to listen to a run `mrmap run --ros2`
 publishes. Prints per robot the scans (count, beams, stamps in order), odometry count and the
 last map's cells, and the /clock and /map counts.
+
+Both also print "graph": the ROS 2 nodes other participants announced on ros_discovery_info (what
+`ros2 node list` reads), and per ROS 2 topic another participant publishes, the node whose
+announced writers hold that publication's GUID (as DDS discovery reports it), if any.
 """
 
 import json
@@ -24,7 +28,7 @@ from dataclasses import dataclass
 from cyclonedds.core import Policy, Qos
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.idl import IdlStruct
-from cyclonedds.idl.types import array, float32, float64, int8, int32, sequence, uint32
+from cyclonedds.idl.types import array, float32, float64, int8, int32, sequence, uint8, uint32
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
@@ -150,6 +154,27 @@ class Clock(IdlStruct, typename="rosgraph_msgs::msg::dds_::Clock_"):
     clock: Time
 
 
+# rmw_dds_common's graph messages, Iron and later (a GID of 16 bytes: the DDS GUID).
+@dataclass
+class Gid(IdlStruct, typename="rmw_dds_common::msg::dds_::Gid_"):
+    data: array[uint8, 16]
+
+
+@dataclass
+class NodeEntitiesInfo(IdlStruct, typename="rmw_dds_common::msg::dds_::NodeEntitiesInfo_"):
+    node_namespace: str
+    node_name: str
+    reader_gid_seq: sequence[Gid]
+    writer_gid_seq: sequence[Gid]
+
+
+@dataclass
+class ParticipantEntitiesInfo(
+        IdlStruct, typename="rmw_dds_common::msg::dds_::ParticipantEntitiesInfo_"):
+    gid: Gid
+    node_entities_info_seq: sequence[NodeEntitiesInfo]
+
+
 # ROS 2's profiles: maps as map_server offers them, tf reliable and volatile.
 LATCHED = Qos(
     Policy.Reliability.Reliable(duration(seconds=1)),
@@ -225,12 +250,14 @@ def merge_check(spec):
         flood_topic = Topic(dp, f"rt/{flood['name']}/map", OccupancyGrid, qos=LATCHED)
         flood_writer = DataWriter(dp, flood_topic, qos=LATCHED)
 
+    graph = GraphWatch(dp, {"/map": map_reader, "/tf": tf_reader})
     frames, last_map = {}, None
     counts = {"map": 0, "tf": 0, "map_after_flood": 0, "tf_after_flood": 0}
     flood_done = flood is None
 
     def listen():
         nonlocal last_map
+        graph.poll()
         for m in valid(map_reader.take(100), OccupancyGrid):
             last_map = m
             counts["map"] += 1
@@ -273,7 +300,7 @@ def merge_check(spec):
     while time.time() < end:
         listen()
         time.sleep(0.02)
-    result = {"frames": frames, "counts": counts}
+    result = {"frames": frames, "counts": counts, "graph": graph.report()}
     if last_map is not None:
         result["map"] = {
             "frame": last_map.header.frame_id,
@@ -284,6 +311,49 @@ def merge_check(spec):
             "known": sum(1 for v in last_map.data if v >= 0),
         }
     print(json.dumps(result))
+
+
+class GraphWatch:
+    """What `ros2 node list` would learn: the announcements on ros_discovery_info; and, to tie a
+    ROS 2 topic's writer to a node, the GUIDs of the publications our readers matched, as DDS
+    discovery reports them."""
+
+    def __init__(self, dp, readers):
+        self.dp = dp
+        topic = Topic(dp, "ros_discovery_info", ParticipantEntitiesInfo, qos=LATCHED)
+        self.announcements = DataReader(dp, topic, qos=LATCHED)
+        self.readers = readers
+        self.last = {}
+        self.writers = {}
+        self.next_match = 0.0
+
+    def poll(self):
+        for a in valid(self.announcements.take(100), ParticipantEntitiesInfo):
+            self.last[bytes(a.gid.data)] = a
+        # The writers while they live: a run's are gone when it ends.
+        if time.time() >= self.next_match:
+            self.next_match = time.time() + 0.5
+            for topic, reader in self.readers.items():
+                for handle in reader.get_matched_publications():
+                    e = reader.get_matched_publication_data(handle)
+                    if e is not None and e.participant_key != self.dp.guid:
+                        self.writers[e.key.bytes] = topic
+
+    def report(self):
+        self.next_match = 0.0
+        self.poll()
+        writers = self.writers
+        nodes, topics = [], {}
+        for a in self.last.values():
+            for n in a.node_entities_info_seq:
+                name = f"{n.node_namespace.rstrip('/')}/{n.node_name}"
+                nodes.append(name)
+                for g in n.writer_gid_seq:
+                    topic = writers.get(bytes(g.data))
+                    if topic is not None:
+                        topics[topic] = name
+        unlisted = sorted(set(writers.values()) - set(topics))
+        return {"nodes": sorted(nodes), "topic_nodes": topics, "unlisted_topics": unlisted}
 
 
 def valid(samples, kind):
@@ -312,8 +382,11 @@ def run_check(spec):
         for name in robots
     }
     clocks, clock_ordered, last_clock, maps = 0, True, -1, 0
+    graph = GraphWatch(dp, {"/clock": clock, "/map": global_map, **{
+        f"/{name}/{kind}": r[kind] for name, r in robots.items() for kind in r}})
     end = time.time() + spec["listen_s"]
     while time.time() < end:
+        graph.poll()
         for name, r in robots.items():
             s = seen[name]
             for m in valid(r["scan"].take(1000), LaserScan):
@@ -332,7 +405,8 @@ def run_check(spec):
             last_clock = nanos(c.clock)
         maps += len(valid(global_map.take(10), OccupancyGrid))
         time.sleep(0.01)
-    out = {"clock": clocks, "clock_ordered": clock_ordered, "global_maps": maps, "robots": {}}
+    out = {"clock": clocks, "clock_ordered": clock_ordered, "global_maps": maps, "robots": {},
+           "graph": graph.report()}
     for name, s in seen.items():
         m = s["last_map"]
         out["robots"][name] = {
