@@ -18,8 +18,10 @@ pub const TYPE: &str = "rmw_dds_common::msg::dds_::ParticipantEntitiesInfo_";
 /// The bytes of a GID in the ROS 2 distro `distro` (`ROS_DISTRO`'s value, or none).
 pub fn gid_bytes(distro: Option<&str>) -> usize {
     match distro.map(str::trim) {
-        Some("ardent" | "bouncy" | "crystal" | "dashing" | "eloquent" | "foxy" | "galactic")
-        | Some("humble") => 24,
+        Some(
+            "ardent" | "bouncy" | "crystal" | "dashing" | "eloquent" | "foxy" | "galactic"
+            | "humble",
+        ) => 24,
         _ => 16,
     }
 }

@@ -132,8 +132,7 @@ impl OdometryUncertainty {
     /// motion `delta`: the search's prior as a cost. The search multiplies the mean fit by
     /// exp(−½ (d/σ)²); the refinement's cost sums a residual per point, so the prior counts once per
     /// point too.
-    pub fn refinement_prior(&self, predicted: &Pose2, delta: &Pose2, points: usize) -> PosePrior {
-        let widths = self.prior_for(delta);
+    pub fn refinement_prior(predicted: &Pose2, widths: &MotionPrior, points: usize) -> PosePrior {
         let (it, ir) = (
             0.5 * points as f64 / widths.sigma_m.powi(2),
             0.5 * points as f64 / widths.sigma_rad.powi(2),
@@ -408,11 +407,10 @@ impl GridSlam {
         let prior = self.options.odometry.prior_for(&delta);
         self.last_odometry = Some(*odometry);
         self.collect_points(ranges, ignore);
-        let pull = self.options.odometry.refinement.then(|| {
-            self.options
-                .odometry
-                .refinement_prior(&predicted, &delta, self.points.len())
-        });
+        let pull =
+            self.options.odometry.refinement.then(|| {
+                OdometryUncertainty::refinement_prior(&predicted, &prior, self.points.len())
+            });
         if self.map.is_none() {
             self.map = Some(self.initial_map(&predicted));
         }

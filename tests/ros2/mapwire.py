@@ -327,11 +327,11 @@ class GraphWatch:
         self.writers = {}
         self.next_match = 0.0
 
-    def poll(self):
+    def poll(self, now=False):
         for a in valid(self.announcements.take(100), ParticipantEntitiesInfo):
             self.last[bytes(a.gid.data)] = a
-        # The writers while they live: a run's are gone when it ends.
-        if time.time() >= self.next_match:
+        # The writers while they live (a run's are gone when it ends), twice a second.
+        if now or time.time() >= self.next_match:
             self.next_match = time.time() + 0.5
             for topic, reader in self.readers.items():
                 for handle in reader.get_matched_publications():
@@ -340,19 +340,17 @@ class GraphWatch:
                         self.writers[e.key.bytes] = topic
 
     def report(self):
-        self.next_match = 0.0
-        self.poll()
-        writers = self.writers
+        self.poll(now=True)
         nodes, topics = [], {}
         for a in self.last.values():
             for n in a.node_entities_info_seq:
                 name = f"{n.node_namespace.rstrip('/')}/{n.node_name}"
                 nodes.append(name)
                 for g in n.writer_gid_seq:
-                    topic = writers.get(bytes(g.data))
+                    topic = self.writers.get(bytes(g.data))
                     if topic is not None:
                         topics[topic] = name
-        unlisted = sorted(set(writers.values()) - set(topics))
+        unlisted = sorted(set(self.writers.values()) - set(topics))
         return {"nodes": sorted(nodes), "topic_nodes": topics, "unlisted_topics": unlisted}
 
 
