@@ -1,5 +1,6 @@
 //! Ray casting on a 500 × 500 world: the skipping walker against the plain cell-by-cell walk
-//! (Amanatides–Woo) and parry2d's shape tree over the same wall boxes, in one run.
+//! (Amanatides–Woo) and parry2d's shape tree over the same wall boxes, in one run; and scans as
+//! the lidar casts them, by the SIMD walker and the portable one.
 
 mod common;
 
@@ -86,6 +87,56 @@ fn bench_raycast(c: &mut Criterion) {
         });
         group.finish();
     }
+    bench_scans(&caster, &rays);
+}
+
+/// Scans as the lidar casts them: 360 beams over the full circle from each of 100 random
+/// free points, 8 m range. Neighbouring beams take about as many steps, which is what the SIMD
+/// walker's lanes are laid out for; the portable walker beside it in the same run.
+fn bench_scans(caster: &RayCaster, origins: &[(f64, f64, f64, f64)]) {
+    let scans: Vec<Vec<RayQuery>> = origins
+        .iter()
+        .take(100)
+        .map(|&(x, y, dx, dy)| {
+            let heading = dy.atan2(dx);
+            (0..360)
+                .map(|b| {
+                    let a = heading + b as f64 * std::f64::consts::TAU / 360.0;
+                    RayQuery {
+                        x,
+                        y,
+                        dx: a.cos(),
+                        dy: a.sin(),
+                        max_range: 8.0,
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let mut c = Criterion::default()
+        .sample_size(20)
+        .measurement_time(std::time::Duration::from_secs(2))
+        .warm_up_time(std::time::Duration::from_millis(500));
+    let mut group = c.benchmark_group("raycast_scans_360_beams_8m");
+    group.throughput(Throughput::Elements(36_000));
+    let mut out = vec![None; 360];
+    group.bench_function("cast_many", |b| {
+        b.iter(|| {
+            for scan in &scans {
+                caster.cast_many(scan, &mut out);
+            }
+            black_box(out[0])
+        })
+    });
+    group.bench_function("cast_many_scalar", |b| {
+        b.iter(|| {
+            for scan in &scans {
+                caster.cast_many_scalar(scan, &mut out);
+            }
+            black_box(out[0])
+        })
+    });
+    group.finish();
 }
 
 criterion_group! {

@@ -20,6 +20,9 @@ const MAX_SUBSTEP: f64 = 0.02;
 pub struct Physics {
     world: PhysicsWorld,
     substeps: usize,
+    /// The whole time step and the substep (s).
+    dt: f32,
+    substep_dt: f32,
     bodies: Vec<RigidBodyHandle>,
     colliders: Vec<ColliderHandle>,
     touching: Vec<bool>,
@@ -31,7 +34,8 @@ impl Physics {
         let mut pw = PhysicsWorld::new();
         pw.gravity = Vector::ZERO;
         let substeps = (dt / MAX_SUBSTEP).ceil().max(1.0) as usize;
-        pw.integration_parameters.dt = (dt / substeps as f64) as f32;
+        let substep_dt = (dt / substeps as f64) as f32;
+        pw.integration_parameters.dt = substep_dt;
         let g = world.geometry();
         let walls = pw.insert_body(RigidBodyBuilder::fixed());
         for r in wall_rectangles(world) {
@@ -68,6 +72,8 @@ impl Physics {
         Self {
             world: pw,
             substeps,
+            dt: dt as f32,
+            substep_dt,
             bodies,
             colliders,
             touching: vec![false; n],
@@ -82,10 +88,19 @@ impl Physics {
         body.set_angvel(w as f32, true);
     }
 
-    /// Advances by one time step (in substeps, velocities held) and updates the contact flags.
-    pub fn step(&mut self) {
-        for _ in 0..self.substeps {
+    /// Advances by one time step, velocities held, and updates the contact flags. The step is
+    /// cut into substeps unless `clear`: the caller's word that no body can reach a wall or
+    /// another body within it, when there are no contacts to resolve and one step of free motion
+    /// at constant velocity lands where the substeps would (to rounding), for a fifth of the cost.
+    pub fn step(&mut self, clear: bool) {
+        if clear {
+            self.world.integration_parameters.dt = self.dt;
             self.world.step();
+            self.world.integration_parameters.dt = self.substep_dt;
+        } else {
+            for _ in 0..self.substeps {
+                self.world.step();
+            }
         }
         for (i, &c) in self.colliders.iter().enumerate() {
             self.touching[i] = self
@@ -109,5 +124,59 @@ impl Physics {
     /// True while robot `i` touches a wall or another robot.
     pub fn touching(&self, i: usize) -> bool {
         self.touching[i]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::GridGeometry;
+
+    fn open_room() -> World {
+        let n = 200; // 10 m × 10 m at 0.05 m, walls on the border
+        let g = GridGeometry::new(0.05, pose(0.0, 0.0, 0.0), n, n).unwrap();
+        let walls = (0..n * n)
+            .map(|i| i % n == 0 || i / n == 0 || i % n == n - 1 || i / n == n - 1)
+            .collect();
+        World::from_walls(g, walls)
+    }
+
+    #[test]
+    fn a_whole_step_in_free_space_lands_where_the_substeps_do() {
+        let world = open_room();
+        for (v, w) in [(0.5, 0.0), (0.4, 0.8), (0.0, -1.2), (0.3, -0.5)] {
+            let start = [(pose(5.0, 5.0, 0.3), 0.2)];
+            let mut cut = Physics::new(&world, 0.1, &start);
+            let mut whole = Physics::new(&world, 0.1, &start);
+            assert_eq!(cut.substeps, 5);
+            for _ in 0..20 {
+                cut.set_velocity(0, v, w);
+                cut.step(false);
+                whole.set_velocity(0, v, w);
+                whole.step(true);
+            }
+            let (a, b) = (cut.pose(0), whole.pose(0));
+            let apart = (a.translation.vector - b.translation.vector).norm();
+            let turned = crate::pose::normalize_angle(a.rotation.angle() - b.rotation.angle());
+            // Rapier integrates a turn to first order within a step, so the whole step turns by
+            // about 1e-5 rad a step less than its five parts (7e-5 m and 2e-4 rad over these 2 s
+            // at 0.8 rad/s); far below the odometry's noise.
+            assert!(
+                apart < 5e-4 && turned.abs() < 1e-3,
+                "{v} {w}: {apart} m, {turned} rad"
+            );
+            // And both moved as commanded: 2 s along an arc of radius v/w, whose chord this is.
+            let moved = (a.translation.vector - start[0].0.translation.vector).norm();
+            let chord: f64 = if w == 0.0 {
+                2.0 * v
+            } else {
+                (2.0 * v / w * (w * 2.0 / 2.0).sin()).abs()
+            };
+            assert!(
+                (moved - chord).abs() < 0.02,
+                "{v} {w}: moved {moved} m, not {chord}"
+            );
+            assert!(!cut.touching(0) && !whole.touching(0));
+        }
     }
 }

@@ -43,6 +43,12 @@ pub struct RobotTruth {
     pub collisions: u32,
 }
 
+/// Free space (m) kept beyond a robot's reach in a step before the physics may skip its
+/// substeps: well above the contact engine's prediction distance (2 mm).
+const CONTACT_MARGIN: f64 = 0.05;
+/// Robots beyond which every step takes its substeps (see `Simulation::clear_of_contact`).
+const CLEARANCE_CROWD: usize = 64;
+
 /// Scans due at once from which they are taken on several threads.
 const PARALLEL_SCANS: usize = 8;
 
@@ -142,6 +148,7 @@ impl Simulation {
     pub fn step(&mut self) -> Vec<ScanReading> {
         let readings = self.sense();
         let mut next = readings.iter().peekable();
+        let mut speeds = Vec::with_capacity(self.robots.len());
         for (i, r) in self.robots.iter_mut().enumerate() {
             let scan = next
                 .next_if(|reading| reading.robot == i)
@@ -152,8 +159,10 @@ impl Simulation {
             };
             let (v, w) = r.drive.update(cv, cw, self.dt);
             self.physics.set_velocity(i, v, w);
+            speeds.push(v);
         }
-        self.physics.step();
+        let clear = self.clear_of_contact(&speeds);
+        self.physics.step(clear);
         self.steps += 1;
         // Rounded to the nanosecond: 0.1 s steps otherwise print as 90.10000000000001 s.
         self.time = (self.steps as f64 * self.dt * 1e9).round() / 1e9;
@@ -169,6 +178,34 @@ impl Simulation {
             r.touching = touching;
         }
         readings
+    }
+
+    /// True when no robot, moving at `speeds` (m/s) for one step, can come within
+    /// [`CONTACT_MARGIN`] of a wall or of another robot: the physics may then take the step
+    /// whole. Walls are judged by the ray caster's distance field (a lower bound on the
+    /// distance). Crowds larger than [`CLEARANCE_CROWD`] always take substeps: in a crowd some
+    /// pair is nearly always close, and the pairwise test would grow with its square.
+    fn clear_of_contact(&self, speeds: &[f64]) -> bool {
+        if self.robots.len() > CLEARANCE_CROWD {
+            return false;
+        }
+        let reach: Vec<f64> = self
+            .robots
+            .iter()
+            .zip(speeds)
+            .map(|(r, v)| r.spec.radius + v.abs() * self.dt + CONTACT_MARGIN)
+            .collect();
+        let walls_clear = self.robots.iter().zip(&reach).all(|(r, &reach)| {
+            let p = position(&r.truth);
+            self.caster.clearance(p.x, p.y) > reach
+        });
+        walls_clear
+            && self.robots.iter().enumerate().all(|(i, a)| {
+                self.robots[i + 1..].iter().enumerate().all(|(k, b)| {
+                    let apart = (position(&a.truth) - position(&b.truth)).norm();
+                    apart > reach[i] + reach[i + 1 + k] - CONTACT_MARGIN
+                })
+            })
     }
 
     fn sense(&mut self) -> Vec<ScanReading> {

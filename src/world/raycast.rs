@@ -20,6 +20,9 @@
 use super::World;
 use crate::grid::distance::squared_distance_transform;
 
+#[cfg(target_arch = "x86_64")]
+mod avx2;
+
 /// Cell code: a wall.
 const WALL: u8 = 0;
 /// Cell code: the ring of cells just outside the raster, where rays leave.
@@ -158,8 +161,35 @@ impl RayCaster {
         }
     }
 
-    /// Casts every ray of `rays` into `out` (same answers as [`RayCaster::cast`]), several at a time.
+    /// A lower bound (m) on the distance from world point (x, y) to the nearest wall: the jump
+    /// its cell allows, 0 near a wall and outside the raster.
+    pub fn clearance(&self, x: f64, y: f64) -> f64 {
+        let px = (x - self.origin.0) * self.inv_resolution;
+        let py = (y - self.origin.1) * self.inv_resolution;
+        if !(px >= 0.0 && py >= 0.0 && px < self.width as f64 && py < self.height as f64) {
+            return 0.0;
+        }
+        let cell = (py as i64 + 1) * self.stride + px as i64 + 1;
+        self.jumps[self.codes[cell as usize] as usize] * self.resolution
+    }
+
+    /// Casts every ray of `rays` into `out` (same answers as [`RayCaster::cast`], bit for bit),
+    /// several at a time: eight in SIMD lanes where the processor has AVX2, else
+    /// [`RayCaster::cast_many_scalar`].
     pub fn cast_many(&self, rays: &[RayQuery], out: &mut [Option<f64>]) {
+        assert_eq!(rays.len(), out.len(), "one answer per ray");
+        #[cfg(target_arch = "x86_64")]
+        if avx2::available() {
+            // SAFETY: the processor has AVX2.
+            unsafe { avx2::cast_many(self, rays, out) };
+            return;
+        }
+        self.cast_many_scalar(rays, out);
+    }
+
+    /// [`RayCaster::cast_many`] without SIMD: eight walks interleaved in scalar code. What runs
+    /// on processors without AVX2; public so that the benchmark can set one against the other.
+    pub fn cast_many_scalar(&self, rays: &[RayQuery], out: &mut [Option<f64>]) {
         assert_eq!(rays.len(), out.len(), "one answer per ray");
         let mut lanes = [Walk::default(); LANES];
         let mut owner = [usize::MAX; LANES];
@@ -465,10 +495,85 @@ mod tests {
                 .collect();
             let mut out = vec![Some(-1.0); n];
             caster.cast_many(&rays, &mut out);
-            for (q, got) in rays.iter().zip(&out) {
+            let mut scalar = vec![Some(-1.0); n];
+            caster.cast_many_scalar(&rays, &mut scalar);
+            for ((q, got), by_scalar) in rays.iter().zip(&out).zip(&scalar) {
                 assert_eq!(*got, caster.cast(q.x, q.y, q.dx, q.dy, q.max_range));
+                assert_eq!(got, by_scalar);
             }
         }
+    }
+
+    /// Scans as the lidar casts them (many beams from one origin, neighbours alike), where the
+    /// SIMD walker's lanes finish nearly together: bit for bit the single casts.
+    #[test]
+    fn scans_cast_in_batches_equal_single_casts() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        for seed in 0..6 {
+            let caster = RayCaster::new(&random_world(seed, 160));
+            for _ in 0..40 {
+                let (x, y) = (rng.random_range(-1.0..7.0), rng.random_range(2.0..10.0));
+                let heading: f64 = rng.random_range(-3.2..3.2);
+                let beams = [1, 5, 180, 361][rng.random_range(0..4)];
+                let rays: Vec<RayQuery> = (0..beams)
+                    .map(|b| {
+                        let a = heading + b as f64 * std::f64::consts::TAU / beams as f64;
+                        RayQuery {
+                            x,
+                            y,
+                            dx: a.cos(),
+                            dy: a.sin(),
+                            max_range: 8.0,
+                        }
+                    })
+                    .collect();
+                let mut out = vec![None; beams];
+                caster.cast_many(&rays, &mut out);
+                for (q, got) in rays.iter().zip(&out) {
+                    assert_eq!(*got, caster.cast(q.x, q.y, q.dx, q.dy, q.max_range));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn clearance_never_exceeds_the_distance_to_the_nearest_wall() {
+        let world = random_world(6, 100);
+        let caster = RayCaster::new(&world);
+        let g = world.geometry();
+        let walls: Vec<(f64, f64)> = (0..100 * 100)
+            .filter(|&i| world.is_wall(i % 100, i / 100))
+            .map(|i| {
+                let c = g.from_cell_coords((i % 100) as f64 + 0.5, (i / 100) as f64 + 0.5);
+                (c.x, c.y)
+            })
+            .collect();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+        let mut open = 0;
+        for _ in 0..3000 {
+            let (x, y) = (rng.random_range(-1.5..4.5), rng.random_range(1.5..7.5));
+            let clearance = caster.clearance(x, y);
+            // Distance to the nearest wall square: its centre's distance less at most a half
+            // diagonal.
+            let nearest = walls
+                .iter()
+                .map(|&(wx, wy)| {
+                    let (ex, ey) = (
+                        ((x - wx).abs() - 0.025).max(0.0),
+                        ((y - wy).abs() - 0.025).max(0.0),
+                    );
+                    ex.hypot(ey)
+                })
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                clearance <= nearest + 1e-12,
+                "({x}, {y}): {clearance} > {nearest}"
+            );
+            if clearance > 0.1 {
+                open += 1;
+            }
+        }
+        assert!(open > 300, "only {open} points with clearance above 0.1 m");
     }
 
     /// Regression: a ray starting on a cell boundary and running almost along it (direction
