@@ -156,17 +156,11 @@ impl Lidar {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grid::GridGeometry;
     use crate::pose::pose;
     use crate::world::World;
 
     fn open_room() -> RayCaster {
-        let n = 200; // 10 m × 10 m at 0.05 m, walls on the border
-        let g = GridGeometry::new(0.05, pose(0.0, 0.0, 0.0), n, n).unwrap();
-        let walls = (0..n * n)
-            .map(|i| i % n == 0 || i / n == 0 || i % n == n - 1 || i / n == n - 1)
-            .collect();
-        RayCaster::new(&World::from_walls(g, walls))
+        RayCaster::new(&World::walled_square(200, 0.05))
     }
 
     #[test]

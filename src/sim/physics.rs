@@ -130,20 +130,10 @@ impl Physics {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grid::GridGeometry;
-
-    fn open_room() -> World {
-        let n = 200; // 10 m × 10 m at 0.05 m, walls on the border
-        let g = GridGeometry::new(0.05, pose(0.0, 0.0, 0.0), n, n).unwrap();
-        let walls = (0..n * n)
-            .map(|i| i % n == 0 || i / n == 0 || i % n == n - 1 || i / n == n - 1)
-            .collect();
-        World::from_walls(g, walls)
-    }
 
     #[test]
     fn a_whole_step_in_free_space_lands_where_the_substeps_do() {
-        let world = open_room();
+        let world = World::walled_square(200, 0.05); // 10 m × 10 m
         for (v, w) in [(0.5, 0.0), (0.4, 0.8), (0.0, -1.2), (0.3, -0.5)] {
             let start = [(pose(5.0, 5.0, 0.3), 0.2)];
             let mut cut = Physics::new(&world, 0.1, &start);

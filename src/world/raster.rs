@@ -145,15 +145,24 @@ impl World {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn boxed(n: usize) -> World {
-        let g = GridGeometry::new(0.1, pose(0.0, 0.0, 0.0), n, n).unwrap();
+impl World {
+    /// For tests: an `n` × `n` square of cells of `resolution` (m), origin at (0, 0), walled by
+    /// its border cells.
+    pub(crate) fn walled_square(n: usize, resolution: f64) -> World {
+        let g = GridGeometry::new(resolution, pose(0.0, 0.0, 0.0), n, n).unwrap();
         let walls = (0..n * n)
             .map(|i| i % n == 0 || i / n == 0 || i % n == n - 1 || i / n == n - 1)
             .collect();
         World::from_walls(g, walls)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn boxed(n: usize) -> World {
+        World::walled_square(n, 0.1)
     }
 
     #[test]
