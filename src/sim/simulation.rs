@@ -189,21 +189,18 @@ impl Simulation {
         if self.robots.len() > CLEARANCE_CROWD {
             return false;
         }
-        let reach: Vec<f64> = self
-            .robots
-            .iter()
-            .zip(speeds)
-            .map(|(r, v)| r.spec.radius + v.abs() * self.dt + CONTACT_MARGIN)
-            .collect();
-        let walls_clear = self.robots.iter().zip(&reach).all(|(r, &reach)| {
+        let reach =
+            |i: usize| self.robots[i].spec.radius + speeds[i].abs() * self.dt + CONTACT_MARGIN;
+        let walls_clear = self.robots.iter().enumerate().all(|(i, r)| {
             let p = position(&r.truth);
-            self.caster.clearance(p.x, p.y) > reach
+            self.caster.clearance(p.x, p.y) > reach(i)
         });
         walls_clear
-            && self.robots.iter().enumerate().all(|(i, a)| {
-                self.robots[i + 1..].iter().enumerate().all(|(k, b)| {
-                    let apart = (position(&a.truth) - position(&b.truth)).norm();
-                    apart > reach[i] + reach[i + 1 + k] - CONTACT_MARGIN
+            && (0..self.robots.len()).all(|i| {
+                (i + 1..self.robots.len()).all(|j| {
+                    let apart =
+                        (position(&self.robots[i].truth) - position(&self.robots[j].truth)).norm();
+                    apart > reach(i) + reach(j) - CONTACT_MARGIN
                 })
             })
     }

@@ -174,7 +174,7 @@ impl RayCaster {
     }
 
     /// Casts every ray of `rays` into `out` (same answers as [`RayCaster::cast`], bit for bit),
-    /// several at a time: eight in SIMD lanes where the processor has AVX2, else
+    /// several at a time: sixteen in SIMD lanes where the processor has AVX2, else
     /// [`RayCaster::cast_many_scalar`].
     pub fn cast_many(&self, rays: &[RayQuery], out: &mut [Option<f64>]) {
         assert_eq!(rays.len(), out.len(), "one answer per ray");
