@@ -3,8 +3,9 @@
 //! Exact on the raster (it returns the distance at which the ray enters the first wall cell, as a
 //! cell-by-cell walk would) but it skips empty space: every free cell stores how far one may jump
 //! from anywhere inside it without reaching a wall, taken from the Euclidean distance transform
-//! (a cell whose centre is `d` cells from the nearest wall centre lets a ray jump `d − √2` cells,
-//! since two unit squares with centres `d` apart are at least `d − √2` apart), in quarter cells.
+//! (the distance between the cell's square and the nearest wall square, rounded down to quarter
+//! cells: a jump that long ends at the latest on a wall's edge, where the walk stops as it
+//! enters).
 //! Near walls, where the jump would be shorter than half a cell, it steps to the next cell
 //! boundary as Amanatides & Woo ("A fast voxel traversal algorithm for ray tracing", 1987). This is
 //! the empty-space skipping of distance-field ray marching (as in rangelibc's "ray marching")
@@ -115,8 +116,7 @@ impl RayCaster {
                 if blocked[i] {
                     return WALL;
                 }
-                let units =
-                    ((sq[i].sqrt() as f64 - std::f64::consts::SQRT_2 - 1e-6) / JUMP_UNIT).floor();
+                let units = (square_clearance(&sq, pw, col, row) / JUMP_UNIT).floor();
                 if units * JUMP_UNIT >= 0.5 {
                     units.min(f64::from(255 - WALK)) as u8 + WALK
                 } else {
@@ -301,7 +301,7 @@ impl RayCaster {
             debug_assert!(
                 x >= 0.0 && y >= 0.0 && x < self.stride as f64 && y < (self.height + 2) as f64
             );
-            // SAFETY: a jump never reaches a wall or the exit ring (the distance transform counts the
+            // SAFETY: a jump never passes into a wall or the exit ring (the distance transform counts the
             // ring as walls), so x and y are finite and inside the padded raster, whose size fits i64.
             // The hottest line of the simulator: the checked casts cost ~10 % of the walker's
             // instructions (callgrind, classroom-three).
@@ -384,6 +384,22 @@ impl RayCaster {
             }
         }
     }
+}
+
+/// The distance (cells) between the square of the interior cell (`col`, `row`) and the nearest
+/// wall square, from the squared distance transform `sq` between cell centres. Two unit squares
+/// whose centres are (a, b) apart are `√(max(|a|−1, 0)² + max(|b|−1, 0)²)` apart, which is the
+/// distance between the centres once either is moved by at most one cell along each axis: the
+/// smallest centre distance over the 3 × 3 neighbourhood. Longer than the centre distance less
+/// √2 everywhere but on diagonals: walks on the cave take 13 % fewer steps.
+fn square_clearance(sq: &[f32], stride: usize, col: usize, row: usize) -> f64 {
+    let mut nearest = f32::INFINITY;
+    for r in row - 1..=row + 1 {
+        for c in col - 1..=col + 1 {
+            nearest = nearest.min(sq[r * stride + c]);
+        }
+    }
+    f64::from(nearest).sqrt()
 }
 
 /// Parameter (in cells) at which the ray enters the box [0, w] × [0, h]; 0 when it starts inside.
@@ -533,6 +549,26 @@ mod tests {
                     assert_eq!(*got, caster.cast(q.x, q.y, q.dx, q.dy, q.max_range));
                 }
             }
+        }
+    }
+
+    #[test]
+    fn clearance_beside_a_straight_wall_is_the_whole_gap() {
+        // A 40-cell walled square at 0.1 m: the cell k cells in from the left wall's inner face
+        // (column k + 1) is k cells from the wall's square, and a jump that long is safe; the
+        // bound from centre distances alone would give k − 0.41.
+        let world = World::walled_square(40, 0.1);
+        let caster = RayCaster::new(&world);
+        assert_eq!(
+            caster.clearance(0.15, 2.05),
+            0.0,
+            "a cell touching the wall walks"
+        );
+        for k in 1..8usize {
+            let x = (k as f64 + 1.5) * 0.1;
+            let expected = k as f64 * 0.1;
+            let got = caster.clearance(x, 2.05);
+            assert!((got - expected).abs() < 1e-12, "column {}: {got} m", k + 1);
         }
     }
 
