@@ -255,6 +255,10 @@ pub struct EvaluateMergeArgs {
     /// odometry noise (--different is then per floorplan, at most 8).
     #[arg(long, conflicts_with = "logs")]
     pub floorplans: Option<PathBuf>,
+    /// Measure on the partial maps and cases that --save-cases wrote into this folder, without
+    /// mapping them again: two versions of the engine judged on the same maps.
+    #[arg(long, conflicts_with_all = ["logs", "floorplans", "save_cases", "odom_noise"])]
+    pub cases: Option<PathBuf>,
     /// With --floorplans: robots (tours, maps) per floorplan.
     #[arg(long, default_value_t = 4)]
     pub robots: usize,

@@ -254,17 +254,18 @@ fn evaluate_merge_command(args: EvaluateMergeArgs) -> anyhow::Result<ExitCode> {
         rigid,
         logs,
         floorplans,
+        cases,
         robots,
         odom_noise,
         save_cases,
         picture,
     } = args;
     let options = mrmap::merge::command::align_options(ambiguity_ratio, rigid)?;
-    let real = logs.is_some() || floorplans.is_some();
+    let real = logs.is_some() || floorplans.is_some() || cases.is_some();
     if real && data.is_some() {
         return Err(mrmap::Error::bad_input(
             "--data",
-            "not with --logs or --floorplans (the shared maps are for the synthetic harness)",
+            "not with --logs, --floorplans or --cases (the shared maps are for the synthetic harness)",
         )
         .into());
     }
@@ -276,7 +277,10 @@ fn evaluate_merge_command(args: EvaluateMergeArgs) -> anyhow::Result<ExitCode> {
         .into());
     }
     let noise = odom_noise.as_deref().map(parse_noise).transpose()?;
-    if let Some(dir) = logs {
+    if let Some(dir) = cases {
+        let (pieces, cases) = mrmap::evaluate::saved_cases::load_cases(&dir)?;
+        evaluate_pieces(&pieces, &cases, &options, json, None, picture.as_deref())?;
+    } else if let Some(dir) = logs {
         let real = mrmap::evaluate::log_pieces::LogBenchmarkOptions {
             seed,
             odom_noise: noise.unwrap_or(mrmap::evaluate::log_pieces::DEFAULT_NOISE),
@@ -870,7 +874,7 @@ fn evaluate_pieces(
         );
     }
     if let Some(dir) = save_cases {
-        log_pieces::save_cases(&dir, pieces, cases, &results)?;
+        mrmap::evaluate::saved_cases::save_cases(&dir, pieces, cases, &results)?;
     }
     if let Some(dir) = picture {
         mrmap::evaluate::pictures::of_pieces(

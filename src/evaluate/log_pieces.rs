@@ -19,7 +19,7 @@
 
 use crate::error::{Error, Result};
 use crate::grid::resample::PlacedGrid;
-use crate::grid::{CellState, MapServerMap, OccupancyGrid};
+use crate::grid::{CellState, OccupancyGrid};
 use crate::merge::align::{
     AlignOptions, AlignStatus, Hypothesis, align, align_near, axis_aligned, refine_at,
 };
@@ -310,7 +310,7 @@ pub struct RealCase {
 }
 
 /// The known cells' centroid of `map`, in its frame.
-fn known_centroid(map: &OccupancyGrid) -> Point2<f64> {
+pub(crate) fn known_centroid(map: &OccupancyGrid) -> Point2<f64> {
     let g = map.geometry();
     let (mut sum, mut n) = (nalgebra::Vector2::zeros(), 0usize);
     for i in 0..g.len() {
@@ -713,64 +713,6 @@ pub fn summarise_by(
             }
         })
         .collect()
-}
-
-/// A case as the comparison script reads it (`cases.json` of `--save-cases`).
-#[derive(Debug, Clone, Serialize)]
-pub struct SavedCase {
-    /// The first map's YAML, relative to the folder.
-    pub a: String,
-    /// The second map's YAML.
-    pub b: String,
-    /// Pose of B's frame in A's frame (x, y, θ), or `None` for different buildings.
-    pub truth: Option<[f64; 3]>,
-    /// The band of the report.
-    pub band: String,
-    /// The building of A (the group of the report).
-    pub building: String,
-    /// Left out of the counts.
-    pub broken: bool,
-    /// Where B's translation error is measured: B's known centroid in B's frame.
-    pub b_centre: [f64; 2],
-    /// Cell size of the coarser map (m): the tolerance is 3 of them.
-    pub cell: f64,
-}
-
-/// Writes every piece map (`maps/<building>_<index>.yaml` + image) and `cases.json` into `dir`,
-/// so that another merger can be run on the same pairs.
-pub fn save_cases(
-    dir: &Path,
-    pieces: &[PieceMap],
-    cases: &[RealCase],
-    results: &[RealCaseResult],
-) -> Result<()> {
-    let file = |p: &PieceMap| format!("maps/{}_{}.yaml", p.building, p.index);
-    for p in pieces {
-        MapServerMap::from_occupancy(&p.map).save(&dir.join(file(p)), None)?;
-    }
-    let saved: Vec<SavedCase> = cases
-        .iter()
-        .zip(results)
-        .map(|(c, r)| {
-            let (pa, pb) = (&pieces[c.a], &pieces[c.b]);
-            let centre = known_centroid(&pb.map);
-            SavedCase {
-                a: file(pa),
-                b: file(pb),
-                truth: r.truth,
-                band: r.band.clone(),
-                building: pa.building.clone(),
-                broken: c.broken,
-                b_centre: [centre.x, centre.y],
-                cell: pa
-                    .map
-                    .geometry()
-                    .resolution()
-                    .max(pb.map.geometry().resolution()),
-            }
-        })
-        .collect();
-    crate::io::atomic::write_json(&dir.join("cases.json"), &saved)
 }
 
 #[cfg(test)]
