@@ -6,6 +6,7 @@
 //! on the search lattice (one cell, one angular step), which Gauss–Newton then refines.
 
 use super::field::LikelihoodField;
+use super::shifted_sum::Cells;
 use crate::pose::{Pose2, pose, xy_theta};
 use nalgebra::Point2;
 
@@ -159,7 +160,7 @@ impl CorrelativeMatcher {
         let window = (self.options.linear_window / res).ceil() as i32;
         let (px, py, pth) = xy_theta(prior);
         // Points of each rotation, as integer cells of the prior's translation.
-        let scans: Vec<Vec<(i32, i32)>> = (-turns..=turns)
+        let scans: Vec<Cells> = (-turns..=turns)
             .map(|k| {
                 let (s, c) = (pth + k as f64 * step).sin_cos();
                 points

@@ -9,6 +9,7 @@
 
 use crate::grid::{CellState, GridGeometry, OccupancyGrid};
 use crate::numeric::floor_i32;
+use crate::slam::shifted_sum::{Cells, Grid, shifted_sum};
 
 /// A likelihood field over a map's geometry, with its max pyramid.
 #[derive(Debug, Clone)]
@@ -339,38 +340,23 @@ impl LikelihoodField {
 
     /// The sum of [`Self::bound`] at level `k` over `cells` shifted by (dx, dy): the inner loop of
     /// the branch-and-bound search, with the level looked up once instead of per cell.
-    pub fn bound_sum(&self, k: usize, cells: &[(i32, i32)], dx: i32, dy: i32) -> f32 {
+    pub fn bound_sum(&self, k: usize, cells: &Cells, dx: i32, dy: i32) -> f32 {
         let (level, pad) = match (k, &self.sliding) {
             (0, _) => (&self.levels[0], 0),
             (_, Some(levels)) => (&levels[k], (1i32 << k) - 1),
             (_, None) => {
                 return cells
                     .iter()
-                    .map(|&(c, r)| self.bound(k, c + dx, r + dy))
+                    .map(|(c, r)| self.bound(k, c + dx, r + dy))
                     .sum();
             }
         };
-        let (width, height) = (level.width as u32, level.height as u32);
-        let (sx, sy) = (dx + pad, dy + pad);
-        let value = |&(c, r): &(i32, i32)| {
-            // Negative coordinates wrap to large unsigned ones: one comparison per axis.
-            let (i, j) = ((c + sx) as u32, (r + sy) as u32);
-            if i < width && j < height {
-                level.values[j as usize * level.width + i as usize]
-            } else {
-                0.0
-            }
+        let grid = Grid {
+            values: &level.values,
+            width: level.width,
+            height: level.height,
         };
-        // Four running sums: one chain of additions waits on each add's latency.
-        let mut sums = [0.0f32; 4];
-        let mut quads = cells.chunks_exact(4);
-        for quad in &mut quads {
-            for (sum, cell) in sums.iter_mut().zip(quad) {
-                *sum += value(cell);
-            }
-        }
-        let rest: f32 = quads.remainder().iter().map(value).sum();
-        (sums[0] + sums[1]) + (sums[2] + sums[3]) + rest
+        shifted_sum(grid, cells, dx + pad, dy + pad)
     }
 
     /// The field interpolated bilinearly between cell centres at continuous cell coordinates

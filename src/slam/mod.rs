@@ -9,6 +9,7 @@ pub mod grid_slam;
 pub mod insert;
 pub mod loop_closure;
 pub mod pose_graph;
+pub mod shifted_sum;
 
 pub use grid_slam::{
     BeamLayout, GridSlam, MapSize, OdometryUncertainty, SlamOptions, TrajectoryPoint,

@@ -1,0 +1,244 @@
+//! The inner loop of the branch-and-bound searches: the sum of a grid's values at a list of
+//! cells shifted by one offset, cells outside the grid counting 0.
+//!
+//! In a map merger's global search about half of the shifted cells fall outside the other map's
+//! field, and a branch per cell mispredicts there. The AVX2 path tests eight cells at once and
+//! gathers only those inside. Both paths add in one order: four running sums, cell `i` into sum
+//! `i mod 4` (the last `n mod 4` cells into a fifth, in turn), then `(s0 + s1) + (s2 + s3)` and the
+//! fifth. So they give the same bits, a search does not depend on the processor it runs on, and
+//! the sums are those of the scalar loop this replaced (maps and trajectories unchanged).
+
+/// Cells as two columns (column and row indices), the layout eight-wide loads want.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Cells {
+    cols: Vec<i32>,
+    rows: Vec<i32>,
+}
+
+impl Cells {
+    /// No cells, with room for `n`.
+    pub fn with_capacity(n: usize) -> Self {
+        Self {
+            cols: Vec::with_capacity(n),
+            rows: Vec::with_capacity(n),
+        }
+    }
+
+    /// Appends cell (`col`, `row`).
+    pub fn push(&mut self, col: i32, row: i32) {
+        self.cols.push(col);
+        self.rows.push(row);
+    }
+
+    /// How many cells.
+    pub fn len(&self) -> usize {
+        self.cols.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.cols.is_empty()
+    }
+
+    /// The cells as (column, row) pairs.
+    pub fn iter(&self) -> impl Iterator<Item = (i32, i32)> + '_ {
+        self.cols.iter().copied().zip(self.rows.iter().copied())
+    }
+}
+
+impl FromIterator<(i32, i32)> for Cells {
+    fn from_iter<I: IntoIterator<Item = (i32, i32)>>(iter: I) -> Self {
+        let mut cells = Cells::default();
+        for (c, r) in iter {
+            cells.push(c, r);
+        }
+        cells
+    }
+}
+
+/// A row-major grid of `width` × `height` values.
+#[derive(Debug, Clone, Copy)]
+pub struct Grid<'a> {
+    /// The values, row after row.
+    pub values: &'a [f32],
+    /// Values per row.
+    pub width: usize,
+    /// Rows.
+    pub height: usize,
+}
+
+/// Σ over `cells` of `grid` at (col + dx, row + dy), 0 outside the grid.
+pub fn shifted_sum(grid: Grid, cells: &Cells, dx: i32, dy: i32) -> f32 {
+    debug_assert_eq!(grid.values.len(), grid.width * grid.height);
+    #[cfg(target_arch = "x86_64")]
+    if avx2::usable(&grid) {
+        // SAFETY: the processor has AVX2 and the grid's indices fit i32 (`usable`).
+        return unsafe { avx2::shifted_sum(grid, cells, dx, dy) };
+    }
+    shifted_sum_portable(grid, cells, dx, dy)
+}
+
+/// [`shifted_sum`] without SIMD, in the same order of additions.
+pub fn shifted_sum_portable(grid: Grid, cells: &Cells, dx: i32, dy: i32) -> f32 {
+    let mut sums = [0.0f32; 4];
+    let whole = cells.len() / 4 * 4;
+    for (k, (c, r)) in cells.iter().take(whole).enumerate() {
+        sums[k % 4] += value_at(grid, c + dx, r + dy);
+    }
+    finish(grid, cells, whole, dx, dy, &sums)
+}
+
+/// The value at (`c`, `r`), 0 outside the grid.
+#[inline]
+fn value_at(grid: Grid, c: i32, r: i32) -> f32 {
+    // Negative coordinates wrap to large unsigned ones: one comparison per axis.
+    let (i, j) = (c as u32 as usize, r as u32 as usize);
+    if i < grid.width && j < grid.height {
+        grid.values[j * grid.width + i]
+    } else {
+        0.0
+    }
+}
+
+/// The four running sums of the cells before `from`, with the last cells added in turn.
+#[inline]
+fn finish(grid: Grid, cells: &Cells, from: usize, dx: i32, dy: i32, sums: &[f32; 4]) -> f32 {
+    let mut rest = 0.0f32;
+    for (c, r) in cells.iter().skip(from) {
+        rest += value_at(grid, c + dx, r + dy);
+    }
+    (sums[0] + sums[1]) + (sums[2] + sums[3]) + rest
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{Cells, Grid, finish};
+    use std::arch::x86_64::*;
+
+    /// Whether [`shifted_sum`] can run: AVX2 here, and every index of the grid an i32.
+    pub(super) fn usable(grid: &Grid) -> bool {
+        std::is_x86_feature_detected!("avx2")
+            && grid.width <= i32::MAX as usize
+            && grid.width * grid.height <= i32::MAX as usize
+    }
+
+    /// [`super::shifted_sum`] on AVX2: eight cells tested at once, only those inside gathered,
+    /// each half of the eight added to the four running sums in turn (the portable order).
+    ///
+    /// # Safety
+    /// The processor must support AVX2 and `width × height` must fit an i32 ([`usable`]).
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn shifted_sum(grid: Grid, cells: &Cells, dx: i32, dy: i32) -> f32 {
+        let n = cells.len();
+        let (shift_c, shift_r) = (_mm256_set1_epi32(dx), _mm256_set1_epi32(dy));
+        let width = _mm256_set1_epi32(grid.width as i32);
+        let height = _mm256_set1_epi32(grid.height as i32);
+        let minus_one = _mm256_set1_epi32(-1);
+        let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        let mut sums = _mm_setzero_ps();
+        let base = grid.values.as_ptr();
+        let whole = n / 4 * 4;
+        let mut start = 0;
+        while start < whole {
+            let present = _mm256_cmpgt_epi32(_mm256_set1_epi32((whole - start) as i32), lane);
+            // SAFETY: lanes past the last whole four are masked off and not read.
+            let (c, r) = unsafe {
+                (
+                    _mm256_maskload_epi32(cells.cols.as_ptr().add(start), present),
+                    _mm256_maskload_epi32(cells.rows.as_ptr().add(start), present),
+                )
+            };
+            let (c, r) = (_mm256_add_epi32(c, shift_c), _mm256_add_epi32(r, shift_r));
+            // Shifts are far below i32's range (cells of one grid, offsets of one search).
+            let inside = _mm256_and_si256(
+                _mm256_and_si256(
+                    _mm256_cmpgt_epi32(c, minus_one),
+                    _mm256_cmpgt_epi32(width, c),
+                ),
+                _mm256_and_si256(
+                    _mm256_cmpgt_epi32(r, minus_one),
+                    _mm256_cmpgt_epi32(height, r),
+                ),
+            );
+            let mask = _mm256_and_si256(inside, present);
+            let index = _mm256_add_epi32(_mm256_mullo_epi32(r, width), c);
+            // SAFETY: a lane is read only when its cell lies inside the grid, whose indices fit
+            // i32; the others keep 0.
+            let values = unsafe {
+                _mm256_mask_i32gather_ps::<4>(
+                    _mm256_setzero_ps(),
+                    base,
+                    index,
+                    _mm256_castsi256_ps(mask),
+                )
+            };
+            sums = _mm_add_ps(sums, _mm256_castps256_ps128(values));
+            if whole - start > 4 {
+                sums = _mm_add_ps(sums, _mm256_extractf128_ps::<1>(values));
+            }
+            start += 8;
+        }
+        let mut four = [0.0f32; 4];
+        // SAFETY: `four` holds four f32.
+        unsafe { _mm_storeu_ps(four.as_mut_ptr(), sums) };
+        finish(grid, cells, whole, dx, dy, &four)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+
+    #[test]
+    fn simd_and_portable_sums_agree_bit_for_bit_and_with_a_plain_sum() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for case in 0..300 {
+            let (w, h) = (rng.random_range(1..60), rng.random_range(1..60));
+            let values: Vec<f32> = (0..w * h).map(|_| rng.random_range(0.0..1.0)).collect();
+            let grid = Grid {
+                values: &values,
+                width: w,
+                height: h,
+            };
+            let n = rng.random_range(0..70);
+            let cells: Cells = (0..n)
+                .map(|_| (rng.random_range(-20..80), rng.random_range(-20..80)))
+                .collect();
+            let (dx, dy) = (rng.random_range(-40..40), rng.random_range(-40..40));
+            let fast = shifted_sum(grid, &cells, dx, dy);
+            let portable = shifted_sum_portable(grid, &cells, dx, dy);
+            assert_eq!(fast.to_bits(), portable.to_bits(), "case {case}");
+            let plain: f64 = cells
+                .iter()
+                .map(|(c, r)| (c + dx, r + dy))
+                .filter(|&(c, r)| c >= 0 && r >= 0 && (c as usize) < w && (r as usize) < h)
+                .map(|(c, r)| f64::from(values[r as usize * w + c as usize]))
+                .sum();
+            assert!(
+                (f64::from(fast) - plain).abs() < 1e-4 * (1.0 + plain),
+                "case {case}: {fast} against {plain}"
+            );
+        }
+    }
+
+    #[test]
+    fn cells_outside_the_grid_count_nothing() {
+        let values = vec![1.0f32; 12];
+        let grid = Grid {
+            values: &values,
+            width: 4,
+            height: 3,
+        };
+        let cells: Cells = [(0, 0), (3, 2), (4, 0), (-1, 1), (0, 3), (2, -1)]
+            .into_iter()
+            .collect();
+        assert_eq!(shifted_sum(grid, &cells, 0, 0), 2.0);
+        assert_eq!(
+            shifted_sum(grid, &cells, 1, 1),
+            3.0,
+            "(0, 0), (-1, 1) and (2, -1) land inside"
+        );
+        assert_eq!(shifted_sum(grid, &cells, -10, 0), 0.0);
+    }
+}
