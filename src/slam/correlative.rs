@@ -7,6 +7,7 @@
 
 use super::field::LikelihoodField;
 use super::shifted_sum::Cells;
+use crate::numeric::floor_i32;
 use crate::pose::{Pose2, pose, xy_theta};
 use nalgebra::Point2;
 
@@ -168,7 +169,7 @@ impl CorrelativeMatcher {
                     .map(|p| {
                         let w = Point2::new(px + c * p.x - s * p.y, py + s * p.x + c * p.y);
                         let (u, v) = geometry.to_cell_coords(&w);
-                        (u.floor() as i32, v.floor() as i32)
+                        (floor_i32(u), floor_i32(v))
                     })
                     .collect()
             })

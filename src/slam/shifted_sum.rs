@@ -48,7 +48,8 @@ impl Cells {
 
 impl FromIterator<(i32, i32)> for Cells {
     fn from_iter<I: IntoIterator<Item = (i32, i32)>>(iter: I) -> Self {
-        let mut cells = Cells::default();
+        let iter = iter.into_iter();
+        let mut cells = Cells::with_capacity(iter.size_hint().0);
         for (c, r) in iter {
             cells.push(c, r);
         }
