@@ -7,7 +7,7 @@ use super::physics::to_glam;
 use super::{Stream, rng_for};
 use crate::pose::{Pose2, normalize_angle, position};
 use crate::scenario::LidarSpec;
-use crate::world::{RayCaster, RayQuery};
+use crate::world::RayCaster;
 use nalgebra::Point2;
 use parry2d::math::Pose as GlamPose;
 use parry2d::query::{Ray, RayCast};
@@ -85,34 +85,28 @@ impl Lidar {
         let (sx, sy) = (sensor.translation.x, sensor.translation.y);
         let heading = sensor.rotation.angle();
         let (sh, ch) = heading.sin_cos();
-        let queries: Vec<RayQuery> = self
+        let directions: Vec<(f64, f64)> = self
             .bearings
             .iter()
-            .map(|&(cb, sb)| RayQuery {
-                x: sx,
-                y: sy,
-                dx: ch * cb - sh * sb,
-                dy: sh * cb + ch * sb,
-                max_range: max,
-            })
+            .map(|&(cb, sb)| (ch * cb - sh * sb, sh * cb + ch * sb))
             .collect();
         let mut hits = vec![None; n];
-        caster.cast_many(&queries, &mut hits);
+        caster.cast_fan(sx, sy, &directions, max, &mut hits);
         let mut ranges: Vec<f32> = hits
             .iter()
             .map(|h| h.map_or(NO_RETURN, |d| d as f32))
             .collect();
-        self.add_bodies(&mut ranges, sensor, bodies, &queries);
+        self.add_bodies(&mut ranges, sensor, bodies, &directions);
         ranges
     }
 
-    /// Shortens the beams that hit a body first; `queries` hold the beams' world directions.
+    /// Shortens the beams that hit a body first; `directions` are the beams' in the world.
     fn add_bodies(
         &self,
         ranges: &mut [f32],
         sensor: &Pose2,
         bodies: &[Body],
-        queries: &[RayQuery],
+        directions: &[(f64, f64)],
     ) {
         let n = ranges.len() as i64;
         let origin = position(sensor);
@@ -137,8 +131,8 @@ impl Lidar {
                 if j < 0 || j >= n {
                     continue;
                 }
-                let q = &queries[j as usize];
-                let ray = Ray::new(to_glam(&origin), to_glam(&Point2::new(q.dx, q.dy)));
+                let (dx, dy) = directions[j as usize];
+                let ray = Ray::new(to_glam(&origin), to_glam(&Point2::new(dx, dy)));
                 let current = ranges[j as usize];
                 let limit = if current.is_finite() {
                     current

@@ -87,6 +87,52 @@ struct Walk {
     step_y: i64,
 }
 
+/// Rays to walk, by index: a list of queries, or a fan from one point.
+trait WalkSource {
+    fn count(&self) -> usize;
+    /// The walk of ray `i`, `None` when it never enters the raster within range.
+    fn walk(&self, caster: &RayCaster, i: usize) -> Option<Walk>;
+}
+
+impl WalkSource for [RayQuery] {
+    fn count(&self) -> usize {
+        self.len()
+    }
+
+    #[inline]
+    fn walk(&self, caster: &RayCaster, i: usize) -> Option<Walk> {
+        caster.start(&self[i])
+    }
+}
+
+/// The start shared by the rays of a fan: the origin in padded cell units, its cell, the range.
+#[derive(Debug, Clone, Copy)]
+struct FanOrigin {
+    px: f64,
+    py: f64,
+    t_max: f64,
+    cx: i64,
+    cy: i64,
+}
+
+/// Rays from one point inside the raster.
+struct Fan<'a> {
+    origin: FanOrigin,
+    directions: &'a [(f64, f64)],
+}
+
+impl WalkSource for Fan<'_> {
+    fn count(&self) -> usize {
+        self.directions.len()
+    }
+
+    #[inline]
+    fn walk(&self, caster: &RayCaster, i: usize) -> Option<Walk> {
+        let (dx, dy) = self.directions[i];
+        caster.start_in_fan(&self.origin, dx, dy)
+    }
+}
+
 /// What one step of a walk found.
 enum Step {
     Going,
@@ -178,19 +224,58 @@ impl RayCaster {
     /// [`RayCaster::cast_many_scalar`].
     pub fn cast_many(&self, rays: &[RayQuery], out: &mut [Option<f64>]) {
         assert_eq!(rays.len(), out.len(), "one answer per ray");
+        self.walk_all(rays, out);
+    }
+
+    /// Casts a fan of rays from one point, (`x`, `y`), along each unit direction (dx, dy) of
+    /// `directions`, up to `max_range` (m), into `out`: the answers of [`RayCaster::cast_many`]
+    /// on the same rays, bit for bit, with the work a ray's start shares with the others (the
+    /// origin's cell, the range in cells) done once. A laser's scan.
+    pub fn cast_fan(
+        &self,
+        x: f64,
+        y: f64,
+        directions: &[(f64, f64)],
+        max_range: f64,
+        out: &mut [Option<f64>],
+    ) {
+        assert_eq!(directions.len(), out.len(), "one answer per ray");
+        match self.fan_origin(x, y, max_range) {
+            Some(origin) => self.walk_all(&Fan { origin, directions }, out),
+            None => {
+                let rays: Vec<RayQuery> = directions
+                    .iter()
+                    .map(|&(dx, dy)| RayQuery {
+                        x,
+                        y,
+                        dx,
+                        dy,
+                        max_range,
+                    })
+                    .collect();
+                self.walk_all(rays.as_slice(), out);
+            }
+        }
+    }
+
+    fn walk_all<S: WalkSource + ?Sized>(&self, rays: &S, out: &mut [Option<f64>]) {
         #[cfg(target_arch = "x86_64")]
         if avx2::available() {
             // SAFETY: the processor has AVX2.
             unsafe { avx2::cast_many(self, rays, out) };
             return;
         }
-        self.cast_many_scalar(rays, out);
+        self.walk_all_scalar(rays, out);
     }
 
     /// [`RayCaster::cast_many`] without SIMD: eight walks interleaved in scalar code. What runs
     /// on processors without AVX2; public so that the benchmark can set one against the other.
     pub fn cast_many_scalar(&self, rays: &[RayQuery], out: &mut [Option<f64>]) {
         assert_eq!(rays.len(), out.len(), "one answer per ray");
+        self.walk_all_scalar(rays, out);
+    }
+
+    fn walk_all_scalar<S: WalkSource + ?Sized>(&self, rays: &S, out: &mut [Option<f64>]) {
         let mut lanes = [Walk::default(); LANES];
         let mut owner = [usize::MAX; LANES];
         let mut next = 0;
@@ -224,21 +309,69 @@ impl RayCaster {
 
     /// The next ray from `rays[*next..]` that enters the raster within range, with its index; rays
     /// that do not are answered in `out` on the way.
-    fn next_walk(
+    #[inline]
+    fn next_walk<S: WalkSource + ?Sized>(
         &self,
-        rays: &[RayQuery],
+        rays: &S,
         out: &mut [Option<f64>],
         next: &mut usize,
     ) -> Option<(Walk, usize)> {
-        while *next < rays.len() {
+        while *next < rays.count() {
             let i = *next;
             *next += 1;
-            match self.start(&rays[i]) {
+            match rays.walk(self, i) {
                 Some(w) => return Some((w, i)),
                 None => out[i] = None,
             }
         }
         None
+    }
+
+    /// What the rays of a fan from (`x`, `y`) share at their start, when that point lies inside
+    /// the raster and the range is a number (else the fan's rays start one by one).
+    fn fan_origin(&self, x: f64, y: f64, max_range: f64) -> Option<FanOrigin> {
+        let px = (x - self.origin.0) * self.inv_resolution;
+        let py = (y - self.origin.1) * self.inv_resolution;
+        let t_max = max_range * self.inv_resolution;
+        let inside = px >= 0.0 && py >= 0.0 && px < self.width as f64 && py < self.height as f64;
+        // The same operations as `start`'s, so that the walks are the same bits.
+        (inside && t_max >= 0.0).then(|| {
+            let (px, py) = (px + 1.0, py + 1.0);
+            FanOrigin {
+                px,
+                py,
+                t_max,
+                cx: (px as i64).clamp(1, self.width),
+                cy: (py as i64).clamp(1, self.height),
+            }
+        })
+    }
+
+    /// The walk of a fan's ray along the unit direction (dx, dy); `start`'s, for a ray that starts
+    /// inside the raster (entry at t = 0).
+    #[inline]
+    fn start_in_fan(&self, o: &FanOrigin, dx: f64, dy: f64) -> Option<Walk> {
+        if !(dx.is_finite() && dy.is_finite()) {
+            return None;
+        }
+        let inv_dx = 1.0 / if dx != 0.0 { dx } else { 1e-300 };
+        let inv_dy = 1.0 / if dy != 0.0 { dy } else { 1e-300 };
+        Some(Walk {
+            px: o.px,
+            py: o.py,
+            dx,
+            dy,
+            inv_dx,
+            inv_dy,
+            off_x: f64::from(u8::from(dx >= 0.0)),
+            off_y: f64::from(u8::from(dy >= 0.0)),
+            t: 0.0,
+            t_max: o.t_max,
+            cx: o.cx,
+            cy: o.cy,
+            step_x: if dx >= 0.0 { 1 } else { -1 },
+            step_y: if dy >= 0.0 { 1 } else { -1 },
+        })
     }
 
     /// The walk of a ray, placed at its entry into the raster; `None` if it never enters it within range.
@@ -547,6 +680,37 @@ mod tests {
                 caster.cast_many(&rays, &mut out);
                 for (q, got) in rays.iter().zip(&out) {
                     assert_eq!(*got, caster.cast(q.x, q.y, q.dx, q.dy, q.max_range));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn fans_cast_the_same_bits_as_their_rays_one_by_one() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        for seed in 0..4 {
+            let caster = RayCaster::new(&random_world(seed, 160));
+            for case in 0..60 {
+                // Origins inside and outside the raster, ranges including none and nonsense.
+                let (x, y) = (rng.random_range(-3.0..9.0), rng.random_range(0.0..12.0));
+                let max_range = [8.0, 0.0, -1.0, f64::NAN, 30.0][case % 5];
+                let beams = rng.random_range(1..400);
+                let mut directions: Vec<(f64, f64)> = (0..beams)
+                    .map(|_| {
+                        let a: f64 = rng.random_range(-3.2..3.2);
+                        (a.cos(), a.sin())
+                    })
+                    .collect();
+                directions[0] = [(1.0, 0.0), (0.0, -1.0), (f64::NAN, 0.0)][case % 3];
+                let mut fan = vec![Some(-1.0); beams];
+                caster.cast_fan(x, y, &directions, max_range, &mut fan);
+                for (&(dx, dy), got) in directions.iter().zip(&fan) {
+                    let one = caster.cast(x, y, dx, dy, max_range);
+                    assert_eq!(
+                        got.map(f64::to_bits),
+                        one.map(f64::to_bits),
+                        "seed {seed}, case {case}"
+                    );
                 }
             }
         }

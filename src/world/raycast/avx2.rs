@@ -13,7 +13,7 @@
 //! order of additions), so both give bit-identical distances and the simulation does not depend
 //! on the processor it runs on.
 
-use super::{JUMP_UNIT, RayCaster, RayQuery, WALK, WALL, Walk};
+use super::{JUMP_UNIT, RayCaster, WALK, WALL, Walk, WalkSource};
 use std::arch::x86_64::*;
 
 /// Lanes per group (f64 in a 256-bit register).
@@ -135,7 +135,11 @@ pub(super) fn available() -> bool {
 /// # Safety
 /// The processor must support AVX2 ([`available`]).
 #[target_feature(enable = "avx2")]
-pub(super) unsafe fn cast_many(caster: &RayCaster, rays: &[RayQuery], out: &mut [Option<f64>]) {
+pub(super) unsafe fn cast_many<S: WalkSource + ?Sized>(
+    caster: &RayCaster,
+    rays: &S,
+    out: &mut [Option<f64>],
+) {
     // The groups are only ever indexed by constants (see `in_group`): indexed by a variable,
     // they would live in memory, and a lane written there would be read back by the next step's
     // vector load before the write had landed.
