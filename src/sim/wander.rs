@@ -39,17 +39,14 @@ impl Wander {
         if n == 0 {
             return;
         }
-        let (mut obstruction, mut stop) = (false, false);
-        let (mut min_left, mut min_right) = (f32::INFINITY, f32::INFINITY);
-        for (i, &r) in ranges.iter().enumerate() {
-            obstruction |= i > n / 3 && i < n - n / 3 && r < MIN_FRONT_DISTANCE;
-            stop |= r < STOP_DISTANCE;
-            if i > n / 2 {
-                min_left = min_left.min(r);
-            } else {
-                min_right = min_right.min(r);
-            }
-        }
+        // The front third (beams strictly between n/3 and n − n/3), the right half (up to n/2)
+        // and the left: slices, so each test is one loop the compiler can vectorise.
+        let nearest = |beams: &[f32]| beams.iter().fold(f32::INFINITY, |m, &r| m.min(r));
+        let front = &ranges[(n / 3 + 1).min(n - n / 3)..n - n / 3];
+        let obstruction = front.iter().any(|&r| r < MIN_FRONT_DISTANCE);
+        let stop = ranges.iter().any(|&r| r < STOP_DISTANCE);
+        let (right, left) = ranges.split_at(n / 2 + 1);
+        let (min_left, min_right) = (nearest(left), nearest(right));
         if obstruction || stop || self.avoid_left > 0 {
             let v = if stop { 0.0 } else { AVOID_SPEED };
             let mut w = self.command.1;
