@@ -23,6 +23,9 @@ pub struct LikelihoodField {
     /// When frozen: level k holds, for every cell (c, r) from −(2^k − 1), the maximum over
     /// [c, c + 2^k) × [r, r + 2^k) (Cartographer's precomputation grids): one look-up per bound.
     sliding: Option<Vec<Level>>,
+    /// The buffers of window maxima dropped by the last rebuild, for the next freeze to fill
+    /// instead of allocating (a SLAM front end's local map is rebuilt and frozen every few scans).
+    spare: Vec<Vec<f32>>,
 }
 
 #[derive(Debug, Clone)]
@@ -65,6 +68,7 @@ impl LikelihoodField {
             stamped: vec![false; geometry.len()],
             levels,
             sliding: None,
+            spare: Vec::new(),
         }
     }
 
@@ -97,7 +101,13 @@ impl LikelihoodField {
             &self.geometry,
             "field and map share a geometry"
         );
-        let frozen = self.sliding.take().is_some();
+        let frozen = match self.sliding.take() {
+            Some(levels) => {
+                self.spare = levels.into_iter().map(|l| l.values).collect();
+                true
+            }
+            None => false,
+        };
         for level in &mut self.levels {
             level.values.fill(0.0);
         }
@@ -222,6 +232,14 @@ impl LikelihoodField {
     /// (each costs up to 4^k updates per level k); a rebuild computes them again.
     pub fn freeze(&mut self) {
         let (w, h) = (self.geometry.width(), self.geometry.height());
+        let mut spare = std::mem::take(&mut self.spare);
+        // Only a field frozen before (and rebuilt since) keeps a spare for next time.
+        let recycling = !spare.is_empty();
+        let mut reuse = || {
+            let mut v = spare.pop().unwrap_or_default();
+            v.clear();
+            v
+        };
         let mut levels: Vec<Level> = Vec::with_capacity(self.levels.len());
         // Level 0 is the field itself, read from `self.levels`: no copy of it.
         levels.push(Level {
@@ -229,6 +247,8 @@ impl LikelihoodField {
             height: 0,
             values: Vec::new(),
         });
+        // Every value below is pushed once, in order: no buffer is zeroed first.
+        let mut rows = reuse();
         for k in 1..self.levels.len() {
             // Level k at x is the larger of level k − 1 at x and at x + half, on each axis: a row
             // pass, then a column pass, over rows that level k − 1 stores from −(half − 1) on
@@ -241,42 +261,28 @@ impl LikelihoodField {
                 &levels[k - 1]
             };
             let (lw, lh) = (w + pad, h + pad);
-            let mut rows = vec![0.0f32; lw * below.height];
-            for (out, row) in rows
-                .chunks_exact_mut(lw)
-                .zip(below.values.chunks_exact(below.width))
-            {
+            rows.clear();
+            rows.reserve(lw * below.height);
+            for row in below.values.chunks_exact(below.width) {
                 // Three runs, so that each loop vectorises: no left neighbour, both, no right
                 // one (outside the field counts as 0).
-                let (head, rest) = out.split_at_mut(half);
-                let (both, tail) = rest.split_at_mut(row.len() - half);
-                for (o, r) in head.iter_mut().zip(row) {
-                    *o = 0.0f32.max(*r);
-                }
-                for ((o, l), r) in both.iter_mut().zip(row).zip(&row[half..]) {
-                    *o = l.max(*r);
-                }
-                for (o, l) in tail.iter_mut().zip(&row[row.len() - half..]) {
-                    *o = l.max(0.0);
-                }
+                rows.extend(row[..half].iter().map(|r| 0.0f32.max(*r)));
+                rows.extend(row.iter().zip(&row[half..]).map(|(l, r)| l.max(*r)));
+                rows.extend(row[row.len() - half..].iter().map(|l| l.max(0.0)));
             }
-            let mut values = vec![0.0f32; lw * lh];
-            for (j, out) in values.chunks_exact_mut(lw).enumerate() {
+            debug_assert_eq!(rows.len(), lw * below.height);
+            let mut values = reuse();
+            values.reserve(lw * lh);
+            for j in 0..lh {
                 let lower = j.checked_sub(half).map(|r| &rows[r * lw..(r + 1) * lw]);
                 let upper = (j < below.height).then(|| &rows[j * lw..(j + 1) * lw]);
                 match (lower, upper) {
-                    (Some(a), Some(b)) => {
-                        for ((o, x), y) in out.iter_mut().zip(a).zip(b) {
-                            *o = x.max(*y);
-                        }
-                    }
+                    (Some(a), Some(b)) => values.extend(a.iter().zip(b).map(|(x, y)| x.max(*y))),
                     // Outside the field counts as 0, as in [`Self::bound`]'s look-ups.
                     (Some(a), None) | (None, Some(a)) => {
-                        for (o, x) in out.iter_mut().zip(a) {
-                            *o = x.max(0.0);
-                        }
+                        values.extend(a.iter().map(|x| x.max(0.0)));
                     }
-                    (None, None) => {}
+                    (None, None) => values.extend(std::iter::repeat_n(0.0, lw)),
                 }
             }
             levels.push(Level {
@@ -284,6 +290,10 @@ impl LikelihoodField {
                 height: lh,
                 values,
             });
+        }
+        if recycling {
+            spare.push(rows);
+            self.spare = spare;
         }
         self.sliding = Some(levels);
     }
