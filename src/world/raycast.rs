@@ -654,63 +654,46 @@ mod tests {
     }
 
     /// Scans as the lidar casts them (many beams from one origin, neighbours alike), where the
-    /// SIMD walker's lanes finish nearly together: bit for bit the single casts.
+    /// SIMD walker's lanes finish nearly together, as a batch and as a fan: bit for bit the
+    /// single casts. Origins inside and outside the raster, ranges including none and nonsense,
+    /// a first beam along an axis or NaN.
     #[test]
-    fn scans_cast_in_batches_equal_single_casts() {
+    fn scans_cast_in_batches_and_fans_equal_single_casts() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
         for seed in 0..6 {
             let caster = RayCaster::new(&random_world(seed, 160));
-            for _ in 0..40 {
-                let (x, y) = (rng.random_range(-1.0..7.0), rng.random_range(2.0..10.0));
+            for case in 0..60 {
+                let (x, y) = (rng.random_range(-3.0..9.0), rng.random_range(0.0..12.0));
+                let max_range = [8.0, 8.0, 0.0, -1.0, f64::NAN, 30.0][case % 6];
                 let heading: f64 = rng.random_range(-3.2..3.2);
                 let beams = [1, 5, 180, 361][rng.random_range(0..4)];
-                let rays: Vec<RayQuery> = (0..beams)
+                let mut directions: Vec<(f64, f64)> = (0..beams)
                     .map(|b| {
                         let a = heading + b as f64 * std::f64::consts::TAU / beams as f64;
-                        RayQuery {
-                            x,
-                            y,
-                            dx: a.cos(),
-                            dy: a.sin(),
-                            max_range: 8.0,
-                        }
-                    })
-                    .collect();
-                let mut out = vec![None; beams];
-                caster.cast_many(&rays, &mut out);
-                for (q, got) in rays.iter().zip(&out) {
-                    assert_eq!(*got, caster.cast(q.x, q.y, q.dx, q.dy, q.max_range));
-                }
-            }
-        }
-    }
-
-    #[test]
-    fn fans_cast_the_same_bits_as_their_rays_one_by_one() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
-        for seed in 0..4 {
-            let caster = RayCaster::new(&random_world(seed, 160));
-            for case in 0..60 {
-                // Origins inside and outside the raster, ranges including none and nonsense.
-                let (x, y) = (rng.random_range(-3.0..9.0), rng.random_range(0.0..12.0));
-                let max_range = [8.0, 0.0, -1.0, f64::NAN, 30.0][case % 5];
-                let beams = rng.random_range(1..400);
-                let mut directions: Vec<(f64, f64)> = (0..beams)
-                    .map(|_| {
-                        let a: f64 = rng.random_range(-3.2..3.2);
                         (a.cos(), a.sin())
                     })
                     .collect();
-                directions[0] = [(1.0, 0.0), (0.0, -1.0), (f64::NAN, 0.0)][case % 3];
+                directions[0] = [directions[0], (1.0, 0.0), (0.0, -1.0), (f64::NAN, 0.0)][case % 4];
+                let rays: Vec<RayQuery> = directions
+                    .iter()
+                    .map(|&(dx, dy)| RayQuery {
+                        x,
+                        y,
+                        dx,
+                        dy,
+                        max_range,
+                    })
+                    .collect();
+                let mut batch = vec![Some(-1.0); beams];
+                caster.cast_many(&rays, &mut batch);
                 let mut fan = vec![Some(-1.0); beams];
                 caster.cast_fan(x, y, &directions, max_range, &mut fan);
-                for (&(dx, dy), got) in directions.iter().zip(&fan) {
-                    let one = caster.cast(x, y, dx, dy, max_range);
-                    assert_eq!(
-                        got.map(f64::to_bits),
-                        one.map(f64::to_bits),
-                        "seed {seed}, case {case}"
-                    );
+                for ((q, by_batch), by_fan) in rays.iter().zip(&batch).zip(&fan) {
+                    let one = caster
+                        .cast(q.x, q.y, q.dx, q.dy, q.max_range)
+                        .map(f64::to_bits);
+                    assert_eq!(by_batch.map(f64::to_bits), one, "seed {seed}, case {case}");
+                    assert_eq!(by_fan.map(f64::to_bits), one, "seed {seed}, case {case}");
                 }
             }
         }
