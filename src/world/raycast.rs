@@ -242,19 +242,7 @@ impl RayCaster {
         assert_eq!(directions.len(), out.len(), "one answer per ray");
         match self.fan_origin(x, y, max_range) {
             Some(origin) => self.walk_all(&Fan { origin, directions }, out),
-            None => {
-                let rays: Vec<RayQuery> = directions
-                    .iter()
-                    .map(|&(dx, dy)| RayQuery {
-                        x,
-                        y,
-                        dx,
-                        dy,
-                        max_range,
-                    })
-                    .collect();
-                self.walk_all(rays.as_slice(), out);
-            }
+            None => self.walk_all(fan_queries(x, y, directions, max_range).as_slice(), out),
         }
     }
 
@@ -519,6 +507,20 @@ impl RayCaster {
     }
 }
 
+/// The rays of a fan from (`x`, `y`) along `directions`, one query each.
+fn fan_queries(x: f64, y: f64, directions: &[(f64, f64)], max_range: f64) -> Vec<RayQuery> {
+    directions
+        .iter()
+        .map(|&(dx, dy)| RayQuery {
+            x,
+            y,
+            dx,
+            dy,
+            max_range,
+        })
+        .collect()
+}
+
 /// The distance (cells) between the square of the interior cell (`col`, `row`) and the nearest
 /// wall square, from the squared distance transform `sq` between cell centres. Two unit squares
 /// whose centres are (a, b) apart are `√(max(|a|−1, 0)² + max(|b|−1, 0)²)` apart, which is the
@@ -674,16 +676,7 @@ mod tests {
                     })
                     .collect();
                 directions[0] = [directions[0], (1.0, 0.0), (0.0, -1.0), (f64::NAN, 0.0)][case % 4];
-                let rays: Vec<RayQuery> = directions
-                    .iter()
-                    .map(|&(dx, dy)| RayQuery {
-                        x,
-                        y,
-                        dx,
-                        dy,
-                        max_range,
-                    })
-                    .collect();
+                let rays = fan_queries(x, y, &directions, max_range);
                 let mut batch = vec![Some(-1.0); beams];
                 caster.cast_many(&rays, &mut batch);
                 let mut fan = vec![Some(-1.0); beams];
