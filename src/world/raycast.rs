@@ -133,6 +133,32 @@ impl WalkSource for Fan<'_> {
     }
 }
 
+impl Walk {
+    /// A walk from (`px`, `py`) (padded cell units) along the unit direction (dx, dy), at
+    /// parameter `t` of `t_max`, in cell `cell`.
+    #[inline]
+    fn along(px: f64, py: f64, dx: f64, dy: f64, (t, t_max): (f64, f64), cell: (i64, i64)) -> Self {
+        Self {
+            px,
+            py,
+            dx,
+            dy,
+            // A zero component reaches its next boundary only at a parameter of ~1e300.
+            inv_dx: 1.0 / if dx != 0.0 { dx } else { 1e-300 },
+            inv_dy: 1.0 / if dy != 0.0 { dy } else { 1e-300 },
+            // The boundary crossed next is at cell index + offset (1 moving up, 0 moving down).
+            off_x: f64::from(u8::from(dx >= 0.0)),
+            off_y: f64::from(u8::from(dy >= 0.0)),
+            t,
+            t_max,
+            cx: cell.0,
+            cy: cell.1,
+            step_x: if dx >= 0.0 { 1 } else { -1 },
+            step_y: if dy >= 0.0 { 1 } else { -1 },
+        }
+    }
+}
+
 /// What one step of a walk found.
 enum Step {
     Going,
@@ -342,24 +368,14 @@ impl RayCaster {
         if !(dx.is_finite() && dy.is_finite()) {
             return None;
         }
-        let inv_dx = 1.0 / if dx != 0.0 { dx } else { 1e-300 };
-        let inv_dy = 1.0 / if dy != 0.0 { dy } else { 1e-300 };
-        Some(Walk {
-            px: o.px,
-            py: o.py,
+        Some(Walk::along(
+            o.px,
+            o.py,
             dx,
             dy,
-            inv_dx,
-            inv_dy,
-            off_x: f64::from(u8::from(dx >= 0.0)),
-            off_y: f64::from(u8::from(dy >= 0.0)),
-            t: 0.0,
-            t_max: o.t_max,
-            cx: o.cx,
-            cy: o.cy,
-            step_x: if dx >= 0.0 { 1 } else { -1 },
-            step_y: if dy >= 0.0 { 1 } else { -1 },
-        })
+            (0.0, o.t_max),
+            (o.cx, o.cy),
+        ))
     }
 
     /// The walk of a ray, placed at its entry into the raster; `None` if it never enters it within range.
@@ -379,26 +395,11 @@ impl RayCaster {
         }
         // Walks run in padded coordinates: the raster's cell (0, 0) is padded cell (1, 1).
         let (px, py) = (px + 1.0, py + 1.0);
-        // A zero component reaches its next boundary only at a parameter of ~1e300.
-        let inv_dx = 1.0 / if dx != 0.0 { dx } else { 1e-300 };
-        let inv_dy = 1.0 / if dy != 0.0 { dy } else { 1e-300 };
-        Some(Walk {
-            px,
-            py,
-            dx,
-            dy,
-            inv_dx,
-            inv_dy,
-            // The boundary crossed next is at cell index + offset (1 moving up, 0 moving down).
-            off_x: f64::from(u8::from(dx >= 0.0)),
-            off_y: f64::from(u8::from(dy >= 0.0)),
-            t,
-            t_max,
-            cx: ((px + t * dx) as i64).clamp(1, self.width),
-            cy: ((py + t * dy) as i64).clamp(1, self.height),
-            step_x: if dx >= 0.0 { 1 } else { -1 },
-            step_y: if dy >= 0.0 { 1 } else { -1 },
-        })
+        let cell = (
+            ((px + t * dx) as i64).clamp(1, self.width),
+            ((py + t * dy) as i64).clamp(1, self.height),
+        );
+        Some(Walk::along(px, py, dx, dy, (t, t_max), cell))
     }
 
     /// One step: a jump where the cell allows it, else a step to the next cell boundary.
