@@ -682,12 +682,31 @@ mod tests {
                 caster.cast_many(&rays, &mut batch);
                 let mut fan = vec![Some(-1.0); beams];
                 caster.cast_fan(x, y, &directions, max_range, &mut fan);
-                for ((q, by_batch), by_fan) in rays.iter().zip(&batch).zip(&fan) {
+                // The portable walker on the fan, as processors without AVX2 cast it.
+                let mut portable = batch.clone();
+                if let Some(origin) = caster.fan_origin(x, y, max_range) {
+                    portable.fill(Some(-1.0));
+                    let fan = Fan {
+                        origin,
+                        directions: &directions,
+                    };
+                    caster.walk_all_scalar(&fan, &mut portable);
+                }
+                for (i, q) in rays.iter().enumerate() {
                     let one = caster
                         .cast(q.x, q.y, q.dx, q.dy, q.max_range)
                         .map(f64::to_bits);
-                    assert_eq!(by_batch.map(f64::to_bits), one, "seed {seed}, case {case}");
-                    assert_eq!(by_fan.map(f64::to_bits), one, "seed {seed}, case {case}");
+                    for (way, got) in [
+                        ("batch", batch[i]),
+                        ("fan", fan[i]),
+                        ("portable fan", portable[i]),
+                    ] {
+                        assert_eq!(
+                            got.map(f64::to_bits),
+                            one,
+                            "seed {seed}, case {case}, {way}"
+                        );
+                    }
                 }
             }
         }
