@@ -268,7 +268,9 @@ impl CorrelativeMatcher {
                 continue;
             }
             let half = 1i32 << (k - 1);
-            let mut children = Vec::with_capacity(4);
+            // At most four children, on the stack frame: a node is expanded per few bound sums.
+            let mut children = [c; 4];
+            let mut count = 0;
             for ox in [0, half] {
                 for oy in [0, half] {
                     let (dx, dy) = (c.dx + ox, c.dy + oy);
@@ -276,17 +278,19 @@ impl CorrelativeMatcher {
                         continue;
                     }
                     let (score, fit) = score_at(c.rotation, k - 1, dx, dy);
-                    children.push(Candidate {
+                    children[count] = Candidate {
                         rotation: c.rotation,
                         dx,
                         dy,
                         score,
                         fit,
-                    });
+                    };
+                    count += 1;
                 }
             }
+            let children = &mut children[..count];
             children.sort_by(|a, b| a.score.total_cmp(&b.score));
-            stack.extend(children.into_iter().map(|ch| (k - 1, ch)));
+            stack.extend(children.iter().map(|&ch| (k - 1, ch)));
         }
         kept.into_iter()
             .map(|c| {
