@@ -342,14 +342,14 @@ impl RayCaster {
     }
 
     /// What the rays of a fan from (`x`, `y`) share at their start, when that point lies inside
-    /// the raster and the range is a number (else the fan's rays start one by one).
+    /// the raster and the range is a number (else the rays start one by one, from outside).
     fn fan_origin(&self, x: f64, y: f64, max_range: f64) -> Option<FanOrigin> {
         let px = (x - self.origin.0) * self.inv_resolution;
         let py = (y - self.origin.1) * self.inv_resolution;
         let t_max = max_range * self.inv_resolution;
         let inside = px >= 0.0 && py >= 0.0 && px < self.width as f64 && py < self.height as f64;
-        // The same operations as `start`'s, so that the walks are the same bits.
         (inside && t_max >= 0.0).then(|| {
+            // Walks run in padded coordinates: the raster's cell (0, 0) is padded cell (1, 1).
             let (px, py) = (px + 1.0, py + 1.0);
             FanOrigin {
                 px,
@@ -361,8 +361,8 @@ impl RayCaster {
         })
     }
 
-    /// The walk of a fan's ray along the unit direction (dx, dy); `start`'s, for a ray that starts
-    /// inside the raster (entry at t = 0).
+    /// The walk of a ray from a fan's origin, inside the raster, along the unit direction
+    /// (dx, dy): it starts at t = 0 in the origin's cell.
     #[inline]
     fn start_in_fan(&self, o: &FanOrigin, dx: f64, dy: f64) -> Option<Walk> {
         if !(dx.is_finite() && dy.is_finite()) {
@@ -381,6 +381,10 @@ impl RayCaster {
     /// The walk of a ray, placed at its entry into the raster; `None` if it never enters it within range.
     #[inline]
     fn start(&self, q: &RayQuery) -> Option<Walk> {
+        // A ray from inside the raster starts as a fan's rays do; the rest enter from outside.
+        if let Some(origin) = self.fan_origin(q.x, q.y, q.max_range) {
+            return self.start_in_fan(&origin, q.dx, q.dy);
+        }
         let (dx, dy) = (q.dx, q.dy);
         if !(dx.is_finite() && dy.is_finite() && q.x.is_finite() && q.y.is_finite()) {
             return None;
