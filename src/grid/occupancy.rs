@@ -11,8 +11,9 @@ pub enum FusionRule {
     LogOdds,
 }
 
-/// What a cell is believed to be.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+/// What a cell is believed to be, ordered by how strongly: unknown, free, occupied (the max rule
+/// of resampling and fusion is the maximum).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum CellState {
     /// No information, or not enough to decide.
     Unknown,

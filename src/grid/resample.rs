@@ -7,12 +7,9 @@ use super::{CellState, GridGeometry, OccupancyGrid};
 use crate::pose::Pose2;
 
 /// Occupied over free over unknown.
+#[inline]
 pub fn max_rule(a: CellState, b: CellState) -> CellState {
-    match (a, b) {
-        (CellState::Occupied, _) | (_, CellState::Occupied) => CellState::Occupied,
-        (CellState::Free, _) | (_, CellState::Free) => CellState::Free,
-        _ => CellState::Unknown,
-    }
+    a.max(b)
 }
 
 /// A source grid placed in the target's frame.

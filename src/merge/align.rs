@@ -245,14 +245,13 @@ fn block_max(grid: &OccupancyGrid, k: usize, target: &GridGeometry) -> Vec<CellS
         return source;
     }
     let mut out = vec![CellState::Unknown; target.len()];
-    for row in 0..g.height() {
-        let to = (row / k) * target.width();
-        for (col, &state) in source[row * g.width()..(row + 1) * g.width()]
-            .iter()
-            .enumerate()
-        {
-            let cell = &mut out[to + col / k];
-            *cell = crate::grid::resample::max_rule(*cell, state);
+    let width = target.width();
+    for (row, line) in source.chunks_exact(g.width()).enumerate() {
+        let to = &mut out[(row / k) * width..(row / k + 1) * width];
+        for (cell, block) in to.iter_mut().zip(line.chunks(k)) {
+            *cell = block
+                .iter()
+                .fold(*cell, |m, &s| crate::grid::resample::max_rule(m, s));
         }
     }
     out

@@ -9,7 +9,7 @@
 
 use crate::grid::{CellState, GridGeometry, OccupancyGrid};
 use crate::numeric::floor_i32;
-use crate::slam::shifted_sum::{Cells, Grid, shifted_sum};
+use crate::slam::shifted_sum::{Cells, Grid, bound_sum, shifted_sum};
 
 /// A likelihood field over a map's geometry, with its max pyramid.
 #[derive(Debug, Clone)]
@@ -17,22 +17,41 @@ pub struct LikelihoodField {
     geometry: GridGeometry,
     sigma_cells: f64,
     kernel: Vec<(i32, i32, f32)>,
+    /// The kernel row by row: its offset dy, its first dx, and its values from there on.
+    kernel_rows: Vec<(i32, i32, Vec<f32>)>,
     stamped: Vec<bool>,
     /// Level 0 is the field itself; level k holds the maximum over blocks of 2^k × 2^k cells.
     levels: Vec<Level>,
     /// When frozen: level k holds, for every cell (c, r) from −(2^k − 1), the maximum over
     /// [c, c + 2^k) × [r, r + 2^k) (Cartographer's precomputation grids): one look-up per bound.
-    sliding: Option<Vec<Level>>,
-    /// The buffers of window maxima dropped by the last rebuild, for the next freeze to fill
-    /// instead of allocating (a SLAM front end's local map is rebuilt and frozen every few scans).
-    spare: Vec<Vec<f32>>,
+    /// In fixed point ([`bound_units`]), rounded up: half the memory of the field's own values,
+    /// which a global search over a big map reads all over (its time goes in waiting for them).
+    sliding: Option<Vec<Level<i16>>>,
+    /// The buffers dropped by the last rebuild, for the next freeze to fill instead of
+    /// allocating (a SLAM front end's local map is rebuilt and frozen every few scans).
+    spare: Vec<Vec<i16>>,
 }
 
 #[derive(Debug, Clone)]
-struct Level {
+struct Level<T = f32> {
     width: usize,
     height: usize,
-    values: Vec<f32>,
+    values: Vec<T>,
+}
+
+/// Bound units per unit of the field: a power of two, so that a sum of units scales to the
+/// field's units exactly; 2^14 holds the field's values (at most 1, and at least the free-space
+/// penalty, above −2) in an i16.
+const BOUND_UNITS: f32 = 16384.0;
+
+/// `v` in bound units, rounded up (a bound stays a bound).
+#[inline]
+fn bound_units(v: f32) -> i16 {
+    debug_assert!(
+        v.abs() < 2.0,
+        "field value {v} outside the bound units' range"
+    );
+    (v * BOUND_UNITS).ceil() as i16
 }
 
 impl LikelihoodField {
@@ -50,6 +69,15 @@ impl LikelihoodField {
                 }
             }
         }
+        let mut kernel_rows: Vec<(i32, i32, Vec<f32>)> = Vec::new();
+        for &(dx, dy, v) in &kernel {
+            match kernel_rows.last_mut() {
+                Some((row, first, values)) if *row == dy && *first + values.len() as i32 == dx => {
+                    values.push(v)
+                }
+                _ => kernel_rows.push((dy, dx, vec![v])),
+            }
+        }
         let levels = (0..=depth)
             .map(|k| {
                 let width = geometry.width().div_ceil(1 << k);
@@ -65,6 +93,7 @@ impl LikelihoodField {
             geometry,
             sigma_cells,
             kernel,
+            kernel_rows,
             stamped: vec![false; geometry.len()],
             levels,
             sliding: None,
@@ -103,20 +132,44 @@ impl LikelihoodField {
         );
         let frozen = match self.sliding.take() {
             Some(levels) => {
-                self.spare = levels.into_iter().map(|l| l.values).collect();
+                self.spare.extend(levels.into_iter().map(|l| l.values));
                 true
             }
             None => false,
         };
-        for level in &mut self.levels {
-            level.values.fill(0.0);
-        }
+        self.levels[0].values.fill(0.0);
         self.stamped.fill(false);
+        let (w, h) = (self.geometry.width() as i32, self.geometry.height() as i32);
+        let base = &mut self.levels[0].values;
         for i in 0..map.geometry().len() {
-            if map.state(i) == CellState::Occupied {
-                self.stamp(i);
+            if map.state(i) != CellState::Occupied {
+                continue;
+            }
+            self.stamped[i] = true;
+            let (c, r) = self.geometry.col_row(i);
+            let (c, r) = (c as i32, r as i32);
+            // Row by row, each clipped to the field once: the same maxima as stamping cell by
+            // cell, and the pyramid pooled once from them below.
+            for (dy, dx, values) in &self.kernel_rows {
+                let y = r + dy;
+                if y < 0 || y >= h {
+                    continue;
+                }
+                let (x0, x1) = ((c + dx).max(0), (c + dx + values.len() as i32).min(w));
+                if x0 >= x1 {
+                    continue;
+                }
+                let row = (y * w) as usize;
+                let from = (x0 - (c + dx)) as usize;
+                for (cell, v) in base[row + x0 as usize..row + x1 as usize]
+                    .iter_mut()
+                    .zip(&values[from..])
+                {
+                    *cell = cell.max(*v);
+                }
             }
         }
+        self.pool_levels();
         if frozen {
             self.freeze();
         }
@@ -152,6 +205,7 @@ impl LikelihoodField {
             // window maxima exact: every window holding (x, y) rises to v, those starting at
             // x − 2^k + 1 … x, which level k stores from index x on.
             if let Some(sliding) = &mut self.sliding {
+                let q = bound_units(v);
                 for (k, level) in sliding.iter_mut().enumerate().skip(1) {
                     let span = 1usize << k;
                     let (x, y) = (x as usize, y as usize);
@@ -159,7 +213,7 @@ impl LikelihoodField {
                         .chunks_exact_mut(level.width)
                     {
                         for value in &mut row[x..x + span] {
-                            *value = value.max(v);
+                            *value = (*value).max(q);
                         }
                     }
                 }
@@ -195,23 +249,42 @@ impl LikelihoodField {
             }
         }
         self.sliding = None;
+        self.pool_levels();
+    }
+
+    /// Every level of the block pyramid from the one below: a block's maximum over its four
+    /// quarters, cells past the field's edge reading 0 (what a stamp-maintained pyramid holds:
+    /// values only rose from 0 there).
+    fn pool_levels(&mut self) {
+        // A pair of cells' larger value; a cell past the edge (a short last pair) reads 0.
+        fn pooled(pair: &[f32]) -> f32 {
+            match *pair {
+                [a, b] => a.max(b),
+                [a] => a.max(0.0),
+                _ => unreachable!("pairs of one or two cells"),
+            }
+        }
         for k in 1..self.levels.len() {
             let (lower, upper) = self.levels.split_at_mut(k);
             let below = &lower[k - 1];
             let level = &mut upper[0];
-            for r in 0..level.height {
-                for c in 0..level.width {
-                    let mut m = f32::NEG_INFINITY;
-                    for (dc, dr) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-                        let (x, y) = (2 * c + dc, 2 * r + dr);
-                        // Cells past the edge read 0, so a block reaching past it holds 0 too.
-                        m = m.max(if x < below.width && y < below.height {
-                            below.values[y * below.width + x]
-                        } else {
-                            0.0
-                        });
+            let mut rows = below.values.chunks_exact(below.width);
+            for out in level.values.chunks_exact_mut(level.width) {
+                // Level k has half as many rows as level k − 1, rounded up: each row pools a pair
+                // of rows, the last maybe one, with 0 for the row past the edge.
+                let first = rows.next().expect("a row below each pooled row");
+                match rows.next() {
+                    Some(second) => {
+                        for ((o, a), b) in out.iter_mut().zip(first.chunks(2)).zip(second.chunks(2))
+                        {
+                            *o = pooled(a).max(pooled(b));
+                        }
                     }
-                    level.values[r * level.width + c] = m;
+                    None => {
+                        for (o, a) in out.iter_mut().zip(first.chunks(2)) {
+                            *o = pooled(a).max(0.0);
+                        }
+                    }
                 }
             }
         }
@@ -240,13 +313,15 @@ impl LikelihoodField {
             v.clear();
             v
         };
-        let mut levels: Vec<Level> = Vec::with_capacity(self.levels.len());
-        // Level 0 is the field itself, read from `self.levels`: no copy of it.
+        let mut levels: Vec<Level<i16>> = Vec::with_capacity(self.levels.len());
         levels.push(Level {
             width: 0,
             height: 0,
             values: Vec::new(),
         });
+        // The field in bound units: rounding each value up is rounding each maximum up.
+        let mut field = reuse();
+        field.extend(self.levels[0].values.iter().map(|&v| bound_units(v)));
         // Every value below is pushed once, in order: no buffer is zeroed first.
         let mut rows = reuse();
         for k in 1..self.levels.len() {
@@ -255,36 +330,39 @@ impl LikelihoodField {
             // (index i at level k is index i − half there, and index i for x + half).
             let half = 1usize << (k - 1);
             let pad = 2 * half - 1;
-            let below = if k == 1 {
-                &self.levels[0]
+            let (below, below_width, below_height) = if k == 1 {
+                (&field[..], w, h)
             } else {
-                &levels[k - 1]
+                let l = &levels[k - 1];
+                (&l.values[..l.width * l.height], l.width, l.height)
             };
             let (lw, lh) = (w + pad, h + pad);
             rows.clear();
-            rows.reserve(lw * below.height);
-            for row in below.values.chunks_exact(below.width) {
+            rows.reserve(lw * below_height);
+            for row in below.chunks_exact(below_width) {
                 // Three runs, so that each loop vectorises: no left neighbour, both, no right
                 // one (outside the field counts as 0).
-                rows.extend(row[..half].iter().map(|r| 0.0f32.max(*r)));
-                rows.extend(row.iter().zip(&row[half..]).map(|(l, r)| l.max(*r)));
-                rows.extend(row[row.len() - half..].iter().map(|l| l.max(0.0)));
+                rows.extend(row[..half].iter().map(|r| (*r).max(0)));
+                rows.extend(row.iter().zip(&row[half..]).map(|(l, r)| (*l).max(*r)));
+                rows.extend(row[row.len() - half..].iter().map(|l| (*l).max(0)));
             }
-            debug_assert_eq!(rows.len(), lw * below.height);
+            debug_assert_eq!(rows.len(), lw * below_height);
             let mut values = reuse();
-            values.reserve(lw * lh);
+            values.reserve(lw * lh + 1);
             for j in 0..lh {
                 let lower = j.checked_sub(half).map(|r| &rows[r * lw..(r + 1) * lw]);
-                let upper = (j < below.height).then(|| &rows[j * lw..(j + 1) * lw]);
+                let upper = (j < below_height).then(|| &rows[j * lw..(j + 1) * lw]);
                 match (lower, upper) {
-                    (Some(a), Some(b)) => values.extend(a.iter().zip(b).map(|(x, y)| x.max(*y))),
+                    (Some(a), Some(b)) => values.extend(a.iter().zip(b).map(|(x, y)| (*x).max(*y))),
                     // Outside the field counts as 0, as in [`Self::bound`]'s look-ups.
                     (Some(a), None) | (None, Some(a)) => {
-                        values.extend(a.iter().map(|x| x.max(0.0)));
+                        values.extend(a.iter().map(|x| (*x).max(0)));
                     }
-                    (None, None) => values.extend(std::iter::repeat_n(0.0, lw)),
+                    (None, None) => values.extend(std::iter::repeat_n(0, lw)),
                 }
             }
+            // The value past the last that the eight-wide sums read (never counted).
+            values.push(0);
             levels.push(Level {
                 width: lw,
                 height: lh,
@@ -293,6 +371,7 @@ impl LikelihoodField {
         }
         if recycling {
             spare.push(rows);
+            spare.push(field);
             self.spare = spare;
         }
         self.sliding = Some(levels);
@@ -322,7 +401,7 @@ impl LikelihoodField {
             if i < 0 || j < 0 || i as usize >= level.width || j as usize >= level.height {
                 return 0.0;
             }
-            return level.values[j as usize * level.width + i as usize];
+            return f32::from(level.values[j as usize * level.width + i as usize]) / BOUND_UNITS;
         }
         let level = &self.levels[k];
         let span = (1i32 << k) - 1;
@@ -351,22 +430,31 @@ impl LikelihoodField {
     /// The sum of [`Self::bound`] at level `k` over `cells` shifted by (dx, dy): the inner loop of
     /// the branch-and-bound search, with the level looked up once instead of per cell.
     pub fn bound_sum(&self, k: usize, cells: &Cells, dx: i32, dy: i32) -> f32 {
-        let (level, pad) = match (k, &self.sliding) {
-            (0, _) => (&self.levels[0], 0),
-            (_, Some(levels)) => (&levels[k], (1i32 << k) - 1),
-            (_, None) => {
-                return cells
-                    .iter()
-                    .map(|(c, r)| self.bound(k, c + dx, r + dy))
-                    .sum();
+        match (k, &self.sliding) {
+            (0, _) => {
+                let level = &self.levels[0];
+                let grid = Grid {
+                    values: &level.values,
+                    width: level.width,
+                    height: level.height,
+                };
+                shifted_sum(grid, cells, dx, dy)
             }
-        };
-        let grid = Grid {
-            values: &level.values,
-            width: level.width,
-            height: level.height,
-        };
-        shifted_sum(grid, cells, dx + pad, dy + pad)
+            (_, Some(levels)) => {
+                let (level, pad) = (&levels[k], (1i32 << k) - 1);
+                let grid = Grid {
+                    values: &level.values,
+                    width: level.width,
+                    height: level.height,
+                };
+                // Exact while the sum's units fit f32's mantissa (2^24: a thousand points).
+                bound_sum(grid, cells, dx + pad, dy + pad) as f32 / BOUND_UNITS
+            }
+            (_, None) => cells
+                .iter()
+                .map(|(c, r)| self.bound(k, c + dx, r + dy))
+                .sum(),
+        }
     }
 
     /// The field interpolated bilinearly between cell centres at continuous cell coordinates
@@ -514,7 +602,7 @@ mod tests {
     }
 
     #[test]
-    fn frozen_bounds_are_the_exact_window_maxima() {
+    fn frozen_bounds_are_the_window_maxima_rounded_up_to_a_bound_unit() {
         let map = random_map(4, 41, 27);
         let mut field = LikelihoodField::of_map(&map, 1.0, 4);
         field.penalise_free(&map, 0.5, 2.0);
@@ -529,7 +617,54 @@ mod tests {
                             best = best.max(field.at(x, y));
                         }
                     }
-                    assert_eq!(field.bound(k, c, r), best, "level {k} at ({c}, {r})");
+                    let rounded_up = (best * BOUND_UNITS).ceil() / BOUND_UNITS;
+                    assert_eq!(field.bound(k, c, r), rounded_up, "level {k} at ({c}, {r})");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_frozen_levels_sum_bounds_every_shift_of_its_block_within_a_unit_a_cell() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+        for seed in 0..4 {
+            let map = random_map(seed, 43, 31);
+            let mut field = LikelihoodField::of_map(&map, 1.0, 4);
+            field.penalise_free(&map, 0.5, 2.0);
+            field.freeze();
+            let cells: Cells = (0..37)
+                .map(|_| (rng.random_range(-5..48), rng.random_range(-5..36)))
+                .collect();
+            for k in 1..=4 {
+                let span = 1i32 << k;
+                for _ in 0..40 {
+                    let (dx, dy) = (rng.random_range(-20..20), rng.random_range(-20..20));
+                    let bound = field.bound_sum(k, &cells, dx, dy);
+                    let mut best = f32::NEG_INFINITY;
+                    for oy in 0..span {
+                        for ox in 0..span {
+                            best = best.max(field.bound_sum(0, &cells, dx + ox, dy + oy));
+                        }
+                    }
+                    assert!(
+                        bound >= best,
+                        "seed {seed}, level {k}: {bound} below {best}"
+                    );
+                    // Each cell's bound is its window maximum rounded up by less than a unit.
+                    let maxima: f32 = cells
+                        .iter()
+                        .map(|(c, r)| {
+                            let (c, r) = (c + dx, r + dy);
+                            (0..span * span)
+                                .map(|i| field.at(c + i % span, r + i / span))
+                                .fold(f32::NEG_INFINITY, f32::max)
+                        })
+                        .sum();
+                    let slack = cells.len() as f32 / BOUND_UNITS;
+                    assert!(
+                        bound >= maxima - 1e-5 && bound <= maxima + slack + 1e-5,
+                        "seed {seed}, level {k}: {bound} against the window maxima's {maxima}"
+                    );
                 }
             }
         }
@@ -537,20 +672,26 @@ mod tests {
 
     #[test]
     fn incremental_updates_equal_a_rebuild() {
-        let map = random_map(11, 50, 50);
+        // Odd sides: the pyramid's last blocks reach past the edge.
+        let map = random_map(11, 51, 47);
         let mut field = LikelihoodField::new(*map.geometry(), 1.0, 2);
         let all: Vec<usize> = (0..map.geometry().len()).collect();
         for chunk in all.chunks(97) {
             field.update(&map, chunk);
         }
         let fresh = LikelihoodField::of_map(&map, 1.0, 2);
-        for r in 0..50 {
-            for c in 0..50 {
+        for r in -2..53 {
+            for c in -2..53 {
                 assert_eq!(field.at(c, r), fresh.at(c, r));
             }
         }
-        for c in 0..25 {
-            assert_eq!(field.bound(2, c * 2, 7), fresh.bound(2, c * 2, 7));
+        // The rebuild pools its pyramid once; the updates raised it stamp by stamp.
+        for k in 1..=2 {
+            for r in -4..54 {
+                for c in -4..54 {
+                    assert_eq!(field.bound(k, c, r), fresh.bound(k, c, r), "level {k}");
+                }
+            }
         }
     }
 

@@ -59,9 +59,10 @@ impl FromIterator<(i32, i32)> for Cells {
 
 /// A row-major grid of `width` × `height` values.
 #[derive(Debug, Clone, Copy)]
-pub struct Grid<'a> {
-    /// The values, row after row.
-    pub values: &'a [f32],
+pub struct Grid<'a, T = f32> {
+    /// The values, row after row (for [`bound_sum`], one more after the last, which is never
+    /// counted: the eight-wide path reads each value as the low half of 32 bits).
+    pub values: &'a [T],
     /// Values per row.
     pub width: usize,
     /// Rows.
@@ -72,7 +73,7 @@ pub struct Grid<'a> {
 pub fn shifted_sum(grid: Grid, cells: &Cells, dx: i32, dy: i32) -> f32 {
     debug_assert_eq!(grid.values.len(), grid.width * grid.height);
     #[cfg(target_arch = "x86_64")]
-    if avx2::usable(&grid) {
+    if avx2::usable(grid.width, grid.height) {
         // SAFETY: the processor has AVX2 and the grid's indices fit i32 (`usable`).
         return unsafe { avx2::shifted_sum(grid, cells, dx, dy) };
     }
@@ -111,16 +112,121 @@ fn finish(grid: Grid, cells: &Cells, from: usize, dx: i32, dy: i32, sums: &[f32;
     (sums[0] + sums[1]) + (sums[2] + sums[3]) + rest
 }
 
+/// Σ over `cells` of `grid` at (col + dx, row + dy), 0 outside the grid, for the bound levels
+/// of a search, held in 16-bit fixed point: the sum of integers is exact, so any order gives it.
+/// `grid.values` must hold one value past the grid (read, never counted).
+pub fn bound_sum(grid: Grid<i16>, cells: &Cells, dx: i32, dy: i32) -> i32 {
+    assert!(
+        grid.values.len() > grid.width * grid.height,
+        "a bound grid holds one value past its last"
+    );
+    #[cfg(target_arch = "x86_64")]
+    if avx2::usable(grid.width, grid.height) {
+        // SAFETY: the processor has AVX2, the grid's indices fit i32 (`usable`) and a value
+        // follows the last one (asserted).
+        return unsafe { avx2::bound_sum(grid, cells, dx, dy) };
+    }
+    bound_sum_portable(grid, cells, dx, dy)
+}
+
+/// [`bound_sum`] without SIMD.
+pub fn bound_sum_portable(grid: Grid<i16>, cells: &Cells, dx: i32, dy: i32) -> i32 {
+    cells
+        .iter()
+        .map(|(c, r)| {
+            let (i, j) = ((c + dx) as u32 as usize, (r + dy) as u32 as usize);
+            if i < grid.width && j < grid.height {
+                i32::from(grid.values[j * grid.width + i])
+            } else {
+                0
+            }
+        })
+        .sum()
+}
+
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::{Cells, Grid, finish};
     use std::arch::x86_64::*;
 
     /// Whether [`shifted_sum`] can run: AVX2 here, and every index of the grid an i32.
-    pub(super) fn usable(grid: &Grid) -> bool {
+    pub(super) fn usable(width: usize, height: usize) -> bool {
         std::is_x86_feature_detected!("avx2")
-            && grid.width <= i32::MAX as usize
-            && grid.width * grid.height <= i32::MAX as usize
+            && width <= i32::MAX as usize
+            && width * height <= i32::MAX as usize
+    }
+
+    /// The lanes of eight cells, shifted, that lie inside the grid and are among the first
+    /// `left`; and their indices.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    unsafe fn inside_lanes(
+        cells: &Cells,
+        start: usize,
+        left: usize,
+        shift: (__m256i, __m256i),
+        size: (__m256i, __m256i),
+    ) -> (__m256i, __m256i) {
+        let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        let present = _mm256_cmpgt_epi32(_mm256_set1_epi32(left.min(8) as i32), lane);
+        // SAFETY: lanes past the cells' end are masked off and not read.
+        let (c, r) = unsafe {
+            (
+                _mm256_maskload_epi32(cells.cols.as_ptr().add(start), present),
+                _mm256_maskload_epi32(cells.rows.as_ptr().add(start), present),
+            )
+        };
+        let (c, r) = (_mm256_add_epi32(c, shift.0), _mm256_add_epi32(r, shift.1));
+        let minus_one = _mm256_set1_epi32(-1);
+        let (width, height) = size;
+        // Shifts are far below i32's range (cells of one grid, offsets of one search).
+        let inside = _mm256_and_si256(
+            _mm256_and_si256(
+                _mm256_cmpgt_epi32(c, minus_one),
+                _mm256_cmpgt_epi32(width, c),
+            ),
+            _mm256_and_si256(
+                _mm256_cmpgt_epi32(r, minus_one),
+                _mm256_cmpgt_epi32(height, r),
+            ),
+        );
+        let index = _mm256_add_epi32(_mm256_mullo_epi32(r, width), c);
+        (_mm256_and_si256(inside, present), index)
+    }
+
+    /// [`super::bound_sum`] on AVX2: eight cells tested at once, only those inside gathered (32
+    /// bits from each value's address, of which the low 16 are the value).
+    ///
+    /// # Safety
+    /// The processor must support AVX2, `width × height` must fit an i32 ([`usable`]) and
+    /// `grid.values` must hold a value past the last.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn bound_sum(grid: Grid<i16>, cells: &Cells, dx: i32, dy: i32) -> i32 {
+        let n = cells.len();
+        let shift = (_mm256_set1_epi32(dx), _mm256_set1_epi32(dy));
+        let size = (
+            _mm256_set1_epi32(grid.width as i32),
+            _mm256_set1_epi32(grid.height as i32),
+        );
+        let base = grid.values.as_ptr().cast::<i32>();
+        let mut sums = _mm256_setzero_si256();
+        let mut start = 0;
+        while start < n {
+            // SAFETY: as for `shifted_sum`.
+            let (mask, index) = unsafe { inside_lanes(cells, start, n - start, shift, size) };
+            // SAFETY: a lane is read only when its cell lies inside the grid; its four bytes are
+            // its value and the next, which exists (the value past the last).
+            let pairs = unsafe {
+                _mm256_mask_i32gather_epi32::<2>(_mm256_setzero_si256(), base, index, mask)
+            };
+            let values = _mm256_srai_epi32::<16>(_mm256_slli_epi32::<16>(pairs));
+            sums = _mm256_add_epi32(sums, values);
+            start += 8;
+        }
+        let mut eight = [0i32; 8];
+        // SAFETY: `eight` holds eight i32.
+        unsafe { _mm256_storeu_si256(eight.as_mut_ptr().cast(), sums) };
+        eight.iter().sum()
     }
 
     /// [`super::shifted_sum`] on AVX2: eight cells tested at once, only those inside gathered,
@@ -131,38 +237,18 @@ mod avx2 {
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn shifted_sum(grid: Grid, cells: &Cells, dx: i32, dy: i32) -> f32 {
         let n = cells.len();
-        let (shift_c, shift_r) = (_mm256_set1_epi32(dx), _mm256_set1_epi32(dy));
-        let width = _mm256_set1_epi32(grid.width as i32);
-        let height = _mm256_set1_epi32(grid.height as i32);
-        let minus_one = _mm256_set1_epi32(-1);
-        let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        let shift = (_mm256_set1_epi32(dx), _mm256_set1_epi32(dy));
+        let size = (
+            _mm256_set1_epi32(grid.width as i32),
+            _mm256_set1_epi32(grid.height as i32),
+        );
         let mut sums = _mm_setzero_ps();
         let base = grid.values.as_ptr();
         let whole = n / 4 * 4;
         let mut start = 0;
         while start < whole {
-            let present = _mm256_cmpgt_epi32(_mm256_set1_epi32((whole - start) as i32), lane);
             // SAFETY: lanes past the last whole four are masked off and not read.
-            let (c, r) = unsafe {
-                (
-                    _mm256_maskload_epi32(cells.cols.as_ptr().add(start), present),
-                    _mm256_maskload_epi32(cells.rows.as_ptr().add(start), present),
-                )
-            };
-            let (c, r) = (_mm256_add_epi32(c, shift_c), _mm256_add_epi32(r, shift_r));
-            // Shifts are far below i32's range (cells of one grid, offsets of one search).
-            let inside = _mm256_and_si256(
-                _mm256_and_si256(
-                    _mm256_cmpgt_epi32(c, minus_one),
-                    _mm256_cmpgt_epi32(width, c),
-                ),
-                _mm256_and_si256(
-                    _mm256_cmpgt_epi32(r, minus_one),
-                    _mm256_cmpgt_epi32(height, r),
-                ),
-            );
-            let mask = _mm256_and_si256(inside, present);
-            let index = _mm256_add_epi32(_mm256_mullo_epi32(r, width), c);
+            let (mask, index) = unsafe { inside_lanes(cells, start, whole - start, shift, size) };
             // SAFETY: a lane is read only when its cell lies inside the grid, whose indices fit
             // i32; the others keep 0.
             let values = unsafe {
@@ -219,6 +305,46 @@ mod tests {
             assert!(
                 (f64::from(fast) - plain).abs() < 1e-4 * (1.0 + plain),
                 "case {case}: {fast} against {plain}"
+            );
+        }
+    }
+
+    #[test]
+    fn fixed_point_sums_are_the_plain_integer_sums_on_either_path() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        for case in 0..300 {
+            let (w, h) = (rng.random_range(1..60), rng.random_range(1..60));
+            // Extremes included: the eight-wide path must sign-extend what it gathers.
+            let mut values: Vec<i16> = (0..w * h)
+                .map(|_| match rng.random_range(0..10) {
+                    0 => i16::MIN,
+                    1 => i16::MAX,
+                    _ => rng.random_range(-9000..17000),
+                })
+                .collect();
+            // The value past the last: read by the gathers, never counted.
+            values.push(i16::MAX);
+            let grid = Grid {
+                values: &values,
+                width: w,
+                height: h,
+            };
+            let n = rng.random_range(0..70);
+            let cells: Cells = (0..n)
+                .map(|_| (rng.random_range(-20..80), rng.random_range(-20..80)))
+                .collect();
+            let (dx, dy) = (rng.random_range(-40..40), rng.random_range(-40..40));
+            let plain: i32 = cells
+                .iter()
+                .map(|(c, r)| (c + dx, r + dy))
+                .filter(|&(c, r)| c >= 0 && r >= 0 && (c as usize) < w && (r as usize) < h)
+                .map(|(c, r)| i32::from(values[r as usize * w + c as usize]))
+                .sum();
+            assert_eq!(bound_sum(grid, &cells, dx, dy), plain, "case {case}");
+            assert_eq!(
+                bound_sum_portable(grid, &cells, dx, dy),
+                plain,
+                "case {case}"
             );
         }
     }
