@@ -132,7 +132,25 @@ struct KnownCell {
     col: f64,
     row: f64,
     state: CellState,
-    near_wall: bool,
+    /// The state and whether a wall is near, as one [`evidence_code`] half.
+    code: u8,
+}
+
+/// What decides a compared cell's part in [`Evidence`], in six bits: B's state and whether a wall
+/// of B is near it (the low three), A's likewise (the high three). [`Verifier::evidence`] counts
+/// cells per code, one look-up and no branch each, and reads the evidence off the counts.
+fn evidence_code(state: CellState, near_wall: bool) -> u8 {
+    state as u8 | u8::from(near_wall) << 2
+}
+
+/// The state and the near-wall flag back from an [`evidence_code`] half.
+fn decode_evidence(half: u8) -> (CellState, bool) {
+    let state = match half & 3 {
+        0 => CellState::Unknown,
+        1 => CellState::Free,
+        _ => CellState::Occupied,
+    };
+    (state, half & 4 != 0)
 }
 
 /// A wall cell of B and how it constrains a transform: n nᵀ, with n the normal of the wall
@@ -292,6 +310,8 @@ pub struct Verifier<'a> {
     b: &'a OccupancyGrid,
     a_states: Vec<CellState>,
     near_a_wall: Vec<bool>,
+    /// Each cell of A's [`evidence_code`], shifted to the high half.
+    a_codes: Vec<u8>,
     b_states: Vec<CellState>,
     near_b_wall: Vec<bool>,
     /// The shifts (A's cells) a tile may take, nearest first, and the tiles' side (cells).
@@ -326,6 +346,7 @@ impl<'a> Verifier<'a> {
             "verification compares cells of one size"
         );
         let gb = b.geometry();
+        let (a_states, near_a_wall) = (a.states(), near_walls(a));
         let near_b_wall = near_walls(b);
         let b_states = b.states();
         // Only B's known cells are ever compared; most of a saved map is not.
@@ -340,7 +361,7 @@ impl<'a> Verifier<'a> {
                     col: col as f64,
                     row: row as f64,
                     state,
-                    near_wall: near_b_wall[i],
+                    code: evidence_code(state, near_b_wall[i]),
                 }
             })
             .collect();
@@ -354,8 +375,13 @@ impl<'a> Verifier<'a> {
         Self {
             a,
             b,
-            a_states: a.states(),
-            near_a_wall: near_walls(a),
+            a_codes: a_states
+                .iter()
+                .zip(&near_a_wall)
+                .map(|(&state, &near)| evidence_code(state, near) << 3)
+                .collect(),
+            a_states,
+            near_a_wall,
             b_states,
             near_b_wall,
             shifts,
@@ -617,28 +643,36 @@ impl<'a> Verifier<'a> {
         };
         use CellState::{Free, Occupied, Unknown};
         let map = CellMap::new(self.a.geometry(), self.b.geometry(), b_in_a);
-        for cell in &self.b_known {
-            let Some(ia) = map.index(cell.col, cell.row) else {
+        // Four tallies in turn, so that runs of one code do not wait on their own increments.
+        let mut counts = [[0u32; 64]; 4];
+        for (k, cell) in self.b_known.iter().enumerate() {
+            if let Some(ia) = map.index(cell.col, cell.row) {
+                counts[k % 4][usize::from(cell.code | self.a_codes[ia])] += 1;
+            }
+        }
+        for code in 0..64u8 {
+            let n: u32 = counts.iter().map(|t| t[usize::from(code)]).sum();
+            if n == 0 {
                 continue;
-            };
-            let (sb, sa) = (cell.state, self.a_states[ia]);
+            }
+            let ((sb, near_b), (sa, near_a)) = (decode_evidence(code & 7), decode_evidence(code >> 3));
             match (sb, sa) {
                 (_, Unknown) => continue,
-                _ if sb == sa => e.agreement.agree += 1,
-                _ => e.agreement.disagree += 1,
+                _ if sb == sa => e.agreement.agree += n as usize,
+                _ => e.agreement.disagree += n as usize,
             }
             if sb == Occupied {
-                if self.near_a_wall[ia] {
-                    e.b_walls_matched += 1;
+                if near_a {
+                    e.b_walls_matched += n as usize;
                 } else if sa == Free {
-                    e.b_walls_in_free += 1;
+                    e.b_walls_in_free += n as usize;
                 }
             }
             if sa == Occupied {
-                if cell.near_wall {
-                    e.a_walls_matched += 1;
+                if near_b {
+                    e.a_walls_matched += n as usize;
                 } else if sb == Free {
-                    e.a_walls_in_free += 1;
+                    e.a_walls_in_free += n as usize;
                 }
             }
         }
