@@ -738,15 +738,19 @@ fn evaluate_merge(
     Ok(())
 }
 
-/// `f` of every item over the cores (results in the items' order), with a progress bar on
-/// stderr.
-fn with_progress<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+/// `f` of every item, one at a time, with a progress bar on stderr. Each case is timed, so each
+/// has the machine to itself and its own searches on every core: two cases at once would each
+/// take longer than alone.
+fn with_progress<T, R>(items: &[T], f: impl Fn(&T) -> R) -> Vec<R> {
     let bar = indicatif::ProgressBar::new(items.len() as u64);
-    let out = mrmap::parallel::map(items, |item| {
-        let r = f(item);
-        bar.inc(1);
-        r
-    });
+    let out = items
+        .iter()
+        .map(|item| {
+            let r = f(item);
+            bar.inc(1);
+            r
+        })
+        .collect();
     bar.finish_and_clear();
     out
 }

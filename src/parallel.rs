@@ -30,11 +30,35 @@ pub fn threads() -> usize {
     })
 }
 
+thread_local! {
+    /// Whether this thread, not one of the pool's, is working through the jobs of a [`map`] or
+    /// a [`join`].
+    static OUTSIDE_THE_POOL_AT_WORK: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Whether jobs asked for here should run here, one after the other: on a thread outside the
+/// pool that is already working through jobs (a pair's searches inside a map over pairs). A job
+/// it handed to the pool could only start once the pool's threads finished the outer map's
+/// every other job, since this thread does not take the pool's work, and it would wait for that
+/// (the first of 83 pairs once took 10 s so, against 0.35 s alone). The pool's own threads hand
+/// nested jobs on: a thread that waits for them runs them itself.
+fn nested_outside_the_pool() -> bool {
+    rayon::current_thread_index().is_none() && OUTSIDE_THE_POOL_AT_WORK.with(|busy| busy.get())
+}
+
+/// `f()` with this thread marked as at work on jobs (see [`nested_outside_the_pool`]).
+fn at_work<R>(f: impl FnOnce() -> R) -> R {
+    let before = OUTSIDE_THE_POOL_AT_WORK.with(|busy| busy.replace(true));
+    let r = f();
+    OUTSIDE_THE_POOL_AT_WORK.with(|busy| busy.set(before));
+    r
+}
+
 /// `f` of every item, in the items' order. Jobs are handed out one at a time (they may differ
 /// in cost by orders of magnitude: a global search against a re-estimation).
 pub fn map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
     let workers = threads().min(items.len());
-    if workers <= 1 {
+    if workers <= 1 || nested_outside_the_pool() {
         return items.iter().map(f).collect();
     }
     let next = AtomicUsize::new(0);
@@ -53,7 +77,7 @@ pub fn map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> 
         for _ in 1..workers {
             scope.spawn(|_| work());
         }
-        work();
+        at_work(work);
     });
     let mut done = done.into_inner().unwrap_or_else(|e| e.into_inner());
     done.sort_by_key(|(i, _)| *i);
@@ -85,7 +109,7 @@ pub fn map_costliest_first<T: Sync, R: Send, C: Ord>(
 /// of like cost: a thread per job would cost more than the job).
 pub fn for_each_mut<T: Send>(items: &mut [T], f: impl Fn(&mut T) + Sync) {
     let workers = threads().min(items.len());
-    if workers <= 1 {
+    if workers <= 1 || nested_outside_the_pool() {
         items.iter_mut().for_each(f);
         return;
     }
@@ -98,9 +122,26 @@ pub fn for_each_mut<T: Send>(items: &mut [T], f: impl Fn(&mut T) + Sync) {
             scope.spawn(move |_| other.iter_mut().for_each(f));
         }
         if let Some(mine) = mine {
-            mine.iter_mut().for_each(&f);
+            at_work(|| mine.iter_mut().for_each(&f));
         }
     });
+}
+
+/// `a()` and `b()`, `b` on another thread when there is one (what each returns does not depend
+/// on it): for the few unlike jobs of one step, such as preparing both maps of a pair.
+pub fn join<A: Send, B: Send>(
+    a: impl FnOnce() -> A + Send,
+    b: impl FnOnce() -> B + Send,
+) -> (A, B) {
+    if threads() <= 1 || nested_outside_the_pool() {
+        return (a(), b());
+    }
+    let mut from_b = None;
+    let from_a = rayon::in_place_scope(|scope| {
+        scope.spawn(|_| from_b = Some(b()));
+        at_work(a)
+    });
+    (from_a, from_b.expect("the scope ends after its jobs"))
 }
 
 #[cfg(test)]
@@ -131,6 +172,12 @@ mod tests {
         for (i, x) in items {
             assert_eq!(x, churn(i + 30).1);
         }
+    }
+
+    #[test]
+    fn a_join_returns_each_side_its_own_result_even_nested() {
+        let (left, (middle, right)) = join(|| churn(3), || join(|| churn(5), || churn(7)));
+        assert_eq!((left, middle, right), (churn(3), churn(5), churn(7)));
     }
 
     #[test]

@@ -116,9 +116,9 @@ impl AlignJob<'_> {
     pub fn run(&self, prepared: &PreparedMaps) -> (Alignment, f64) {
         let started = Instant::now();
         let sizes = cell_sizes(self.a, self.b, &self.options);
-        let (a, b) = (
-            prepared.get(self.a, self.versions.0, sizes),
-            prepared.get(self.b, self.versions.1, sizes),
+        let (a, b) = crate::parallel::join(
+            || prepared.get(self.a, self.versions.0, sizes),
+            || prepared.get(self.b, self.versions.1, sizes),
         );
         let alignment = match &self.near {
             Some(t) => align_near_prepared(&a, &b, &self.options, t),

@@ -26,6 +26,7 @@ use super::hough;
 use super::verify::{DriftTolerance, Verifier};
 use crate::grid::resample::PlacedGrid;
 use crate::grid::{CellState, GridGeometry, OccupancyGrid};
+use crate::parallel::join;
 use crate::pose::{Pose2, angle_distance, normalize_angle, pose, xy_theta};
 use crate::slam::correlative::{CorrelativeMatcher, CorrelativeOptions, MotionPrior};
 use crate::slam::field::LikelihoodField;
@@ -650,7 +651,7 @@ impl PreparedMap {
     /// Both maps of a pair, prepared at its cell sizes.
     pub fn pair(a: &OccupancyGrid, b: &OccupancyGrid, options: &AlignOptions) -> (Self, Self) {
         let (coarse, fine) = cell_sizes(a, b, options);
-        (Self::new(a, coarse, fine), Self::new(b, coarse, fine))
+        crate::parallel::join(|| Self::new(a, coarse, fine), || Self::new(b, coarse, fine))
     }
 
     /// The cell sizes it was prepared at.
@@ -774,9 +775,10 @@ impl<'a> Pair<'a> {
     ) -> Option<Self> {
         debug_assert_eq!(a.cell_sizes(), b.cell_sizes(), "one pair's cell sizes");
         let (coarse, fine) = (a.coarse, a.fine);
-        let pa = a.walls(Walls::OfCoarseGrid);
-        let pb_coarse = b.walls(Walls::AtCoarse);
-        let pb_fine = b.walls(Walls::AtFine);
+        let (pa, (pb_coarse, pb_fine)) = join(
+            || a.walls(Walls::OfCoarseGrid),
+            || (b.walls(Walls::AtCoarse), b.walls(Walls::AtFine)),
+        );
         if pa.len() < 3 || pb_coarse.len() < 3 {
             return None;
         }
@@ -792,8 +794,6 @@ impl<'a> Pair<'a> {
             (NEAR_WINDOW_M / coarse).ceil() as usize
         };
         let depth = (usize::BITS - (2 * window_cells + 1).leading_zeros()) as usize;
-        let field_coarse = a.field_coarse(depth.min(MAX_DEPTH));
-        let field_fine = a.field_fine();
         // The last refinement runs on the finer input's cells, with B's wall cells at its own
         // size: the coarser map's cells quantise, their mean does not.
         let finest = a
@@ -801,27 +801,53 @@ impl<'a> Pair<'a> {
             .geometry()
             .resolution()
             .min(b.map.geometry().resolution());
-        let field_native = a.field_native(finest);
-        let pb_native = evenly(b.walls(Walls::AtOwnCells), NATIVE_POINTS);
-
-        // Rotations: the spectra's peaks and their half-turn twins.
-        let rotations = if global_search {
-            let spectrum = |p: &[Point2<f64>], c: Point2<f64>| {
-                let centred: Vec<Point2<f64>> = evenly(p, SPECTRUM_POINTS)
-                    .iter()
-                    .map(|q| Point2::from(q - c))
-                    .collect();
-                hough::spectrum(&centred, SPECTRUM_BINS, fine)
-            };
-            let sa = spectrum(a.walls(Walls::OfFineGrid), a_centre);
-            let sb = spectrum(pb_fine, b_centre);
-            hough::rotation_candidates(&sa, &sb, options.rotation_peaks, PEAK_SEPARATION_BINS)
-                .into_iter()
-                .flat_map(|(phi, _)| [phi, phi + std::f64::consts::PI])
-                .collect()
-        } else {
-            Vec::new()
-        };
+        // A's fields on one side; B's points, the rotations and the verifiers on the other.
+        let ((field_coarse, (field_fine, field_native)), (pb_native, rotations, verifiers)) = join(
+            || {
+                join(
+                    || a.field_coarse(depth.min(MAX_DEPTH)),
+                    || join(|| a.field_fine(), || a.field_native(finest)),
+                )
+            },
+            || {
+                let pb_native = evenly(b.walls(Walls::AtOwnCells), NATIVE_POINTS);
+                let rotations = if global_search {
+                    // The spectra's peaks and their half-turn twins.
+                    let spectrum = |p: &[Point2<f64>], c: Point2<f64>| {
+                        let centred: Vec<Point2<f64>> = evenly(p, SPECTRUM_POINTS)
+                            .iter()
+                            .map(|q| Point2::from(q - c))
+                            .collect();
+                        hough::spectrum(&centred, SPECTRUM_BINS, fine)
+                    };
+                    let sa = spectrum(a.walls(Walls::OfFineGrid), a_centre);
+                    let sb = spectrum(pb_fine, b_centre);
+                    hough::rotation_candidates(
+                        &sa,
+                        &sb,
+                        options.rotation_peaks,
+                        PEAK_SEPARATION_BINS,
+                    )
+                    .into_iter()
+                    .flat_map(|(phi, _)| [phi, phi + std::f64::consts::PI])
+                    .collect()
+                } else {
+                    Vec::new()
+                };
+                let verifiers = join(
+                    || {
+                        Verifier::with_tolerance(
+                            &a.coarse_grid,
+                            &b.coarse_grid,
+                            DriftTolerance::RIGID,
+                        )
+                    },
+                    || Verifier::with_tolerance(&a.fine_grid, &b.fine_grid, options.drift),
+                );
+                (pb_native, rotations, verifiers)
+            },
+        );
+        let (coarse_verifier, verifier) = verifiers;
         let to_centre = pose(b_centre.x, b_centre.y, 0.0);
         let from_centre = to_centre.inverse();
         let centred =
@@ -845,12 +871,8 @@ impl<'a> Pair<'a> {
             fine_c: centred(&evenly(pb_fine, LOCAL_SEARCH_POINTS)),
             native_search_c: centred(&evenly(&pb_native, LOCAL_SEARCH_POINTS)),
             native_c: centred(&pb_native),
-            coarse_verifier: Verifier::with_tolerance(
-                &a.coarse_grid,
-                &b.coarse_grid,
-                DriftTolerance::RIGID,
-            ),
-            verifier: Verifier::with_tolerance(&a.fine_grid, &b.fine_grid, options.drift),
+            coarse_verifier,
+            verifier,
             refiner: GaussNewtonRefiner::new(GaussNewtonOptions {
                 max_shift: coarse,
                 iterations: 30,
@@ -905,16 +927,13 @@ impl<'a> Pair<'a> {
         // A hit whose maps barely overlap cannot pass however well its walls match (a room
         // turned out of the other map's view, its one wall on the other's): such hits go last,
         // or their slides along the wall fill every place.
-        let mut ranked: Vec<(bool, f64, Pose2, f64)> = hits
-            .into_iter()
-            .map(|hit| {
-                let e = self
-                    .coarse_verifier
-                    .evidence(&(hit.pose * self.from_centre));
-                let overlaps = e.overlap_m2() >= self.options.min_overlap_m2;
-                (overlaps, e.net_wall_m(), hit.pose, hit.score)
-            })
-            .collect();
+        let mut ranked: Vec<(bool, f64, Pose2, f64)> = crate::parallel::map(&hits, |hit| {
+            let e = self
+                .coarse_verifier
+                .evidence(&(hit.pose * self.from_centre));
+            let overlaps = e.overlap_m2() >= self.options.min_overlap_m2;
+            (overlaps, e.net_wall_m(), hit.pose, hit.score)
+        });
         ranked.sort_by(|x, y| y.0.cmp(&x.0).then(y.1.total_cmp(&x.1)));
         keep_best_fit(&mut ranked, self.options.refined);
         ranked

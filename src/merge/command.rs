@@ -246,12 +246,11 @@ pub fn merge_maps(
             }
         });
         let sizes = cell_sizes(&maps[a], &maps[b], options);
-        let al = align_prepared(
-            &prepared.get(&maps[a], a as u64, sizes),
-            &prepared.get(&maps[b], b as u64, sizes),
-            options,
-            hint,
+        let (pa, pb) = crate::parallel::join(
+            || prepared.get(&maps[a], a as u64, sizes),
+            || prepared.get(&maps[b], b as u64, sizes),
         );
+        let al = align_prepared(&pa, &pb, options, hint);
         ((a, b), al, started.elapsed().as_secs_f64() * 1e3)
     });
     let finest = finest_resolution(maps);

@@ -655,7 +655,8 @@ impl<'a> Verifier<'a> {
             if n == 0 {
                 continue;
             }
-            let ((sb, near_b), (sa, near_a)) = (decode_evidence(code & 7), decode_evidence(code >> 3));
+            let ((sb, near_b), (sa, near_a)) =
+                (decode_evidence(code & 7), decode_evidence(code >> 3));
             match (sb, sa) {
                 (_, Unknown) => continue,
                 _ if sb == sa => e.agreement.agree += n as usize,
