@@ -51,7 +51,11 @@ fn bound_units(v: f32) -> i16 {
         v.abs() < 2.0,
         "field value {v} outside the bound units' range"
     );
-    (v * BOUND_UNITS).ceil() as i16
+    // Rounded up by hand: `f32::ceil` is a call to libm's without SSE4.1 (the baseline target),
+    // which took half of a freeze. Truncation rounds towards 0, so up only above 0.
+    let units = v * BOUND_UNITS;
+    let truncated = units as i32;
+    (truncated + i32::from(units > truncated as f32)) as i16
 }
 
 impl LikelihoodField {
@@ -598,6 +602,26 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn bound_units_round_up_as_ceil_does() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        let edges = [
+            0.0f32,
+            -0.0,
+            1.0,
+            -1.0,
+            0.5,
+            -0.5,
+            1e-9,
+            -1e-9,
+            1.0 / BOUND_UNITS,
+        ];
+        let drawn = (0..10_000).map(|_| rng.random_range(-1.9f32..1.9));
+        for v in edges.into_iter().chain(drawn) {
+            assert_eq!(bound_units(v), (v * BOUND_UNITS).ceil() as i16, "{v}");
         }
     }
 
