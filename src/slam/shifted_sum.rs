@@ -277,6 +277,15 @@ mod tests {
     use super::*;
     use rand::{RngExt, SeedableRng};
 
+    /// Up to 69 cells around a grid of at most 60 × 60, many outside it, and a shift.
+    fn cells_and_shift(rng: &mut impl rand::Rng) -> (Cells, i32, i32) {
+        let n = rng.random_range(0..70);
+        let cells = (0..n)
+            .map(|_| (rng.random_range(-20..80), rng.random_range(-20..80)))
+            .collect();
+        (cells, rng.random_range(-40..40), rng.random_range(-40..40))
+    }
+
     #[test]
     fn simd_and_portable_sums_agree_bit_for_bit_and_with_a_plain_sum() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
@@ -288,11 +297,7 @@ mod tests {
                 width: w,
                 height: h,
             };
-            let n = rng.random_range(0..70);
-            let cells: Cells = (0..n)
-                .map(|_| (rng.random_range(-20..80), rng.random_range(-20..80)))
-                .collect();
-            let (dx, dy) = (rng.random_range(-40..40), rng.random_range(-40..40));
+            let (cells, dx, dy) = cells_and_shift(&mut rng);
             let fast = shifted_sum(grid, &cells, dx, dy);
             let portable = shifted_sum_portable(grid, &cells, dx, dy);
             assert_eq!(fast.to_bits(), portable.to_bits(), "case {case}");
@@ -329,11 +334,7 @@ mod tests {
                 width: w,
                 height: h,
             };
-            let n = rng.random_range(0..70);
-            let cells: Cells = (0..n)
-                .map(|_| (rng.random_range(-20..80), rng.random_range(-20..80)))
-                .collect();
-            let (dx, dy) = (rng.random_range(-40..40), rng.random_range(-40..40));
+            let (cells, dx, dy) = cells_and_shift(&mut rng);
             let plain: i32 = cells
                 .iter()
                 .map(|(c, r)| (c + dx, r + dy))
