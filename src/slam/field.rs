@@ -16,9 +16,8 @@ use crate::slam::shifted_sum::{Cells, Grid, bound_sum, shifted_sum};
 pub struct LikelihoodField {
     geometry: GridGeometry,
     sigma_cells: f64,
-    kernel: Vec<(i32, i32, f32)>,
     /// The kernel row by row: its offset dy, its first dx, and its values from there on.
-    kernel_rows: Vec<(i32, i32, Vec<f32>)>,
+    kernel: Vec<(i32, i32, Vec<f32>)>,
     stamped: Vec<bool>,
     /// Level 0 is the field itself; level k holds the maximum over blocks of 2^k × 2^k cells.
     levels: Vec<Level>,
@@ -63,23 +62,18 @@ impl LikelihoodField {
     /// pyramid of `depth` levels above the field.
     pub fn new(geometry: GridGeometry, sigma_cells: f64, depth: usize) -> Self {
         let radius = (3.0 * sigma_cells).ceil() as i32;
-        let mut kernel = Vec::new();
+        // Row by row: each row of a disc is one run of cells.
+        let mut kernel: Vec<(i32, i32, Vec<f32>)> = Vec::new();
         for dy in -radius..=radius {
-            for dx in -radius..=radius {
-                let d2 = (dx * dx + dy * dy) as f64;
-                if d2 <= (radius * radius) as f64 {
-                    let v = (-d2 / (2.0 * sigma_cells * sigma_cells)).exp() as f32;
-                    kernel.push((dx, dy, v));
-                }
-            }
-        }
-        let mut kernel_rows: Vec<(i32, i32, Vec<f32>)> = Vec::new();
-        for &(dx, dy, v) in &kernel {
-            match kernel_rows.last_mut() {
-                Some((row, first, values)) if *row == dy && *first + values.len() as i32 == dx => {
-                    values.push(v)
-                }
-                _ => kernel_rows.push((dy, dx, vec![v])),
+            let run: Vec<(i32, f32)> = (-radius..=radius)
+                .filter_map(|dx| {
+                    let d2 = (dx * dx + dy * dy) as f64;
+                    (d2 <= (radius * radius) as f64)
+                        .then(|| (dx, (-d2 / (2.0 * sigma_cells * sigma_cells)).exp() as f32))
+                })
+                .collect();
+            if let Some(&(first, _)) = run.first() {
+                kernel.push((dy, first, run.into_iter().map(|(_, v)| v).collect()));
             }
         }
         let levels = (0..=depth)
@@ -97,7 +91,6 @@ impl LikelihoodField {
             geometry,
             sigma_cells,
             kernel,
-            kernel_rows,
             stamped: vec![false; geometry.len()],
             levels,
             sliding: None,
@@ -154,7 +147,7 @@ impl LikelihoodField {
             let (c, r) = (c as i32, r as i32);
             // Row by row, each clipped to the field once: the same maxima as stamping cell by
             // cell, and the pyramid pooled once from them below.
-            for (dy, dx, values) in &self.kernel_rows {
+            for (dy, dx, values) in &self.kernel {
                 let y = r + dy;
                 if y < 0 || y >= h {
                     continue;
@@ -195,7 +188,10 @@ impl LikelihoodField {
         let (c, r) = (c as i32, r as i32);
         let (base, upper) = self.levels.split_at_mut(1);
         let base = &mut base[0];
-        for &(dx, dy, v) in &self.kernel {
+        let cells = self.kernel.iter().flat_map(|(dy, first, values)| {
+            (*first..).zip(values).map(move |(dx, &v)| (dx, *dy, v))
+        });
+        for (dx, dy, v) in cells {
             let (x, y) = (c + dx, r + dy);
             if x < 0 || y < 0 || x >= w || y >= h {
                 continue;

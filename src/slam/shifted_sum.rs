@@ -92,13 +92,13 @@ pub fn shifted_sum_portable(grid: Grid, cells: &Cells, dx: i32, dy: i32) -> f32 
 
 /// The value at (`c`, `r`), 0 outside the grid.
 #[inline]
-fn value_at(grid: Grid, c: i32, r: i32) -> f32 {
+fn value_at<T: Copy + Default>(grid: Grid<T>, c: i32, r: i32) -> T {
     // Negative coordinates wrap to large unsigned ones: one comparison per axis.
     let (i, j) = (c as u32 as usize, r as u32 as usize);
     if i < grid.width && j < grid.height {
         grid.values[j * grid.width + i]
     } else {
-        0.0
+        T::default()
     }
 }
 
@@ -133,14 +133,7 @@ pub fn bound_sum(grid: Grid<i16>, cells: &Cells, dx: i32, dy: i32) -> i32 {
 pub fn bound_sum_portable(grid: Grid<i16>, cells: &Cells, dx: i32, dy: i32) -> i32 {
     cells
         .iter()
-        .map(|(c, r)| {
-            let (i, j) = ((c + dx) as u32 as usize, (r + dy) as u32 as usize);
-            if i < grid.width && j < grid.height {
-                i32::from(grid.values[j * grid.width + i])
-            } else {
-                0
-            }
-        })
+        .map(|(c, r)| i32::from(value_at(grid, c + dx, r + dy)))
         .sum()
 }
 
