@@ -8,6 +8,7 @@
 //! turned by its heading. `boundary 1` adds a thin wall along that box.
 
 use super::World;
+use super::raycast::MAX_WORLD_SIDE;
 use crate::error::{Error, Result};
 use crate::grid::GridGeometry;
 use crate::grid::map_server::read_gray_image_within;
@@ -135,6 +136,11 @@ impl World {
         if cols * rows > max_cells as f64 {
             return Err(bad(format!(
                 "{cols} × {rows} cells of {cell} m is over the limit of {max_cells} cells"
+            )));
+        }
+        if cols.max(rows) > MAX_WORLD_SIDE as f64 {
+            return Err(bad(format!(
+                "{cols} × {rows} cells of {cell} m: a world's side may not pass {MAX_WORLD_SIDE} cells"
             )));
         }
         let geometry = GridGeometry::new(cell, pose(lo.x, lo.y, 0.0), cols as usize, rows as usize)

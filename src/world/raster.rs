@@ -4,6 +4,7 @@ use crate::error::{Error, Result};
 use crate::grid::map_server::{GrayImage, decode_gray_image, read_gray_image};
 use crate::grid::{GridGeometry, MapServerMap, map_server};
 use crate::pose::pose;
+use crate::world::raycast::MAX_WORLD_SIDE;
 use nalgebra::Point2;
 use std::path::Path;
 
@@ -37,6 +38,15 @@ impl World {
     }
 
     fn from_image(image: &Path, img: GrayImage, resolution: f64, origin: [f64; 2]) -> Result<Self> {
+        if img.width.max(img.height) > MAX_WORLD_SIDE {
+            return Err(Error::bad_input(
+                image,
+                format!(
+                    "{} × {} pixels: a world's side may not pass {MAX_WORLD_SIDE} cells",
+                    img.width, img.height
+                ),
+            ));
+        }
         let geometry = GridGeometry::new(
             resolution,
             pose(origin[0], origin[1], 0.0),
@@ -201,5 +211,22 @@ mod tests {
             m.cells.iter().filter(|&&v| v == map_server::FREE).count(),
             9
         );
+    }
+
+    #[test]
+    fn a_world_longer_than_single_precision_walks_allow_is_refused() {
+        let side = MAX_WORLD_SIDE + 1;
+        let mut pgm = format!("P5\n{side} 2\n255\n").into_bytes();
+        pgm.extend(std::iter::repeat_n(0u8, 2 * side));
+        let err = World::decode(Path::new("strip.pgm"), &pgm, 0.05, [0.0, 0.0])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("strip.pgm") && err.contains(&format!("may not pass {MAX_WORLD_SIDE}")),
+            "{err}"
+        );
+        let mut at_the_limit = format!("P5\n{MAX_WORLD_SIDE} 2\n255\n").into_bytes();
+        at_the_limit.extend(std::iter::repeat_n(0u8, 2 * MAX_WORLD_SIDE));
+        assert!(World::decode(Path::new("strip.pgm"), &at_the_limit, 0.05, [0.0, 0.0]).is_ok());
     }
 }

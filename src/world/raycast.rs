@@ -17,6 +17,12 @@
 //! [`RayCaster::cast_many`] advances several rays in lock-step, so that the processor overlaps the
 //! memory latency of one ray's step with the others': a single ray's walk is a chain of dependent
 //! loads, and that latency, not arithmetic, is what bounds it.
+//!
+//! Walks run in single precision, eight to a SIMD register. The ray walked is the one single
+//! precision holds (origin in cell units and direction rounded to f32), by every walker, the
+//! cell-by-cell reference included; positions along it carry a relative error of ~1e-7, so a
+//! range is exact to ~1e-5 of a cell on a 300-cell beam (0.5 µm at 0.05 m), and a ray can only
+//! disagree with the exact walk where it passes a wall's corner closer than that.
 
 use super::World;
 use crate::grid::distance::squared_distance_transform;
@@ -31,9 +37,17 @@ const EXIT: u8 = 1;
 /// Cell code: free, but a wall is too near to jump; step to the next cell boundary.
 const WALK: u8 = 2;
 /// Jumps are stored in units of this many cells.
-const JUMP_UNIT: f64 = 0.25;
+const JUMP_UNIT: f32 = 0.25;
 /// Rays advanced together by [`RayCaster::cast_many`].
 const LANES: usize = 8;
+/// The longest side, in cells, of a world's raster. The walks hold positions in single
+/// precision, to 2⁻⁷ of a cell this far from the origin (and a cell index exactly, which stops
+/// at 2²⁴).
+pub const MAX_WORLD_SIDE: usize = 1 << 16;
+/// Bytes after the last cell's code that a four-byte read from it may touch.
+const GATHER_SLACK: usize = 3;
+/// The smallest direction component a walk divides by.
+const TINY: f32 = 1e-30;
 
 /// A ray to cast: origin (m), unit direction, and the largest distance of interest (m).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -65,22 +79,24 @@ pub struct RayCaster {
     /// `(k − WALK)·JUMP_UNIT` cells is safe.
     codes: Vec<u8>,
     /// Jump length in cells per code (0 for `WALL` and `WALK`).
-    jumps: [f64; 256],
+    jumps: [f32; 256],
 }
 
-/// The state of one ray being walked, in cell units.
+/// The state of one ray being walked, in cell units. Single precision: eight walks fit a SIMD
+/// register instead of four, and a position n cells from the origin is held to n·2⁻²⁴ of a cell
+/// (a thousandth of a cell on a raster 16 000 cells long), far below any lidar's noise.
 #[derive(Debug, Clone, Copy, Default)]
 struct Walk {
-    px: f64,
-    py: f64,
-    dx: f64,
-    dy: f64,
-    inv_dx: f64,
-    inv_dy: f64,
-    off_x: f64,
-    off_y: f64,
-    t: f64,
-    t_max: f64,
+    px: f32,
+    py: f32,
+    dx: f32,
+    dy: f32,
+    inv_dx: f32,
+    inv_dy: f32,
+    off_x: f32,
+    off_y: f32,
+    t: f32,
+    t_max: f32,
     cx: i64,
     cy: i64,
     step_x: i64,
@@ -138,24 +154,38 @@ impl Walk {
     /// parameter `t` of `t_max`, in cell `cell`.
     #[inline]
     fn along(px: f64, py: f64, dx: f64, dy: f64, (t, t_max): (f64, f64), cell: (i64, i64)) -> Self {
+        let (dx, dy) = (dx as f32, dy as f32);
         Self {
-            px,
-            py,
+            px: px as f32,
+            py: py as f32,
             dx,
             dy,
-            // A zero component reaches its next boundary only at a parameter of ~1e300.
-            inv_dx: 1.0 / if dx != 0.0 { dx } else { 1e-300 },
-            inv_dy: 1.0 / if dy != 0.0 { dy } else { 1e-300 },
+            inv_dx: 1.0 / not_tiny(dx),
+            inv_dy: 1.0 / not_tiny(dy),
             // The boundary crossed next is at cell index + offset (1 moving up, 0 moving down).
-            off_x: f64::from(u8::from(dx >= 0.0)),
-            off_y: f64::from(u8::from(dy >= 0.0)),
-            t,
-            t_max,
+            off_x: f32::from(u8::from(dx >= 0.0)),
+            off_y: f32::from(u8::from(dy >= 0.0)),
+            t: t as f32,
+            t_max: t_max as f32,
             cx: cell.0,
             cy: cell.1,
             step_x: if dx >= 0.0 { 1 } else { -1 },
             step_y: if dy >= 0.0 { 1 } else { -1 },
         }
+    }
+}
+
+/// `d`, or ±[`TINY`] (the sign of `d`, +0 counting as positive) where `d` is smaller: a component
+/// that small reaches its next boundary only at a parameter of ~10³⁰ cells, and its reciprocal
+/// stays finite, so that no boundary parameter is 0 · ∞.
+#[inline]
+fn not_tiny(d: f32) -> f32 {
+    if d.abs() >= TINY {
+        d
+    } else if d >= 0.0 {
+        TINY
+    } else {
+        -TINY
     }
 }
 
@@ -168,9 +198,17 @@ enum Step {
 
 impl RayCaster {
     /// Prepares `world` (computes its distance transform).
+    ///
+    /// # Panics
+    /// If a side of the world's raster passes [`MAX_WORLD_SIDE`] cells (worlds read from files
+    /// are refused with an error before that).
     pub fn new(world: &World) -> Self {
         let g = world.geometry();
         let (w, h) = (g.width(), g.height());
+        assert!(
+            w.max(h) <= MAX_WORLD_SIDE,
+            "a {w} × {h} raster: a world's side may not pass {MAX_WORLD_SIDE} cells"
+        );
         let (pw, ph) = (w + 2, h + 2);
         let mut blocked = vec![true; pw * ph];
         for row in 0..h {
@@ -179,7 +217,7 @@ impl RayCaster {
             }
         }
         let sq = squared_distance_transform(pw, ph, &blocked);
-        let codes = (0..pw * ph)
+        let mut codes: Vec<u8> = (0..pw * ph)
             .map(|i| {
                 let (col, row) = (i % pw, i / pw);
                 if col == 0 || row == 0 || col == pw - 1 || row == ph - 1 {
@@ -188,17 +226,21 @@ impl RayCaster {
                 if blocked[i] {
                     return WALL;
                 }
-                let units = (square_clearance(&sq, pw, col, row) / JUMP_UNIT).floor();
-                if units * JUMP_UNIT >= 0.5 {
+                let unit = f64::from(JUMP_UNIT);
+                let units = (square_clearance(&sq, pw, col, row) / unit).floor();
+                if units * unit >= 0.5 {
                     units.min(f64::from(255 - WALK)) as u8 + WALK
                 } else {
                     WALK
                 }
             })
             .collect();
+        // A SIMD gather reads four bytes from each cell's code on: past the last cell, three
+        // more that belong to no cell.
+        codes.extend([EXIT; GATHER_SLACK]);
         let mut jumps = [0.0; 256];
         for (k, j) in jumps.iter_mut().enumerate().skip(WALK as usize + 1) {
-            *j = (k - WALK as usize) as f64 * JUMP_UNIT;
+            *j = (k - WALK as usize) as f32 * JUMP_UNIT;
         }
         let o = g.origin().translation;
         Self {
@@ -242,11 +284,11 @@ impl RayCaster {
             return 0.0;
         }
         let cell = (py as i64 + 1) * self.stride + px as i64 + 1;
-        self.jumps[self.codes[cell as usize] as usize] * self.resolution
+        f64::from(self.jumps[self.codes[cell as usize] as usize]) * self.resolution
     }
 
     /// Casts every ray of `rays` into `out` (same answers as [`RayCaster::cast`], bit for bit),
-    /// several at a time: sixteen in SIMD lanes where the processor has AVX2, else
+    /// several at a time: twenty-four in SIMD lanes where the processor has AVX2, else
     /// [`RayCaster::cast_many_scalar`].
     pub fn cast_many(&self, rays: &[RayQuery], out: &mut [Option<f64>]) {
         assert_eq!(rays.len(), out.len(), "one answer per ray");
@@ -344,38 +386,52 @@ impl RayCaster {
     /// What the rays of a fan from (`x`, `y`) share at their start, when that point lies inside
     /// the raster and the range is a number (else the rays start one by one, from outside).
     fn fan_origin(&self, x: f64, y: f64, max_range: f64) -> Option<FanOrigin> {
-        let px = (x - self.origin.0) * self.inv_resolution;
-        let py = (y - self.origin.1) * self.inv_resolution;
-        let t_max = max_range * self.inv_resolution;
-        let inside = px >= 0.0 && py >= 0.0 && px < self.width as f64 && py < self.height as f64;
-        (inside && t_max >= 0.0).then(|| {
-            // Walks run in padded coordinates: the raster's cell (0, 0) is padded cell (1, 1).
-            let (px, py) = (px + 1.0, py + 1.0);
-            FanOrigin {
-                px,
-                py,
-                t_max,
-                cx: (px as i64).clamp(1, self.width),
-                cy: (py as i64).clamp(1, self.height),
-            }
+        let (px, py) = self.padded(x, y);
+        let t_max = self.range_in_cells(max_range);
+        let inside =
+            px >= 1.0 && py >= 1.0 && px < (self.width + 1) as f64 && py < (self.height + 1) as f64;
+        (inside && t_max >= 0.0).then(|| FanOrigin {
+            px,
+            py,
+            t_max,
+            cx: (px as i64).clamp(1, self.width),
+            cy: (py as i64).clamp(1, self.height),
         })
     }
 
+    /// World point (x, y) in padded cell units (the raster's cell (0, 0) is padded cell (1, 1)),
+    /// rounded to single precision as walks hold it: the ray's origin for every walker, the
+    /// cell-by-cell reference included, so that a position and its cell never disagree.
+    #[inline]
+    fn padded(&self, x: f64, y: f64) -> (f64, f64) {
+        let px = (x - self.origin.0) * self.inv_resolution + 1.0;
+        let py = (y - self.origin.1) * self.inv_resolution + 1.0;
+        (f64::from(px as f32), f64::from(py as f32))
+    }
+
+    /// A range (m) in cells, rounded as walks hold it.
+    #[inline]
+    fn range_in_cells(&self, max_range: f64) -> f64 {
+        f64::from((max_range * self.inv_resolution) as f32)
+    }
+
     /// The walk of a ray from a fan's origin, inside the raster, along the unit direction
-    /// (dx, dy): it starts at t = 0 in the origin's cell.
+    /// (dx, dy): it starts at t = 0 in the origin's cell, and takes that cell's jump here (the
+    /// same jump for every ray of a fan, and a tenth of a scan's steps); `None` when the ray
+    /// sees nothing.
     #[inline]
     fn start_in_fan(&self, o: &FanOrigin, dx: f64, dy: f64) -> Option<Walk> {
         if !(dx.is_finite() && dy.is_finite()) {
             return None;
         }
-        Some(Walk::along(
-            o.px,
-            o.py,
-            dx,
-            dy,
-            (0.0, o.t_max),
-            (o.cx, o.cy),
-        ))
+        let mut walk = Walk::along(o.px, o.py, dx, dy, (0.0, o.t_max), (o.cx, o.cy));
+        if self.codes[(o.cy * self.stride + o.cx) as usize] > WALK {
+            match self.step(&mut walk) {
+                Step::Going => {}
+                Step::Miss | Step::Hit(_) => return None,
+            }
+        }
+        Some(walk)
     }
 
     /// The walk of a ray, placed at its entry into the raster; `None` if it never enters it within range.
@@ -385,20 +441,18 @@ impl RayCaster {
         if let Some(origin) = self.fan_origin(q.x, q.y, q.max_range) {
             return self.start_in_fan(&origin, q.dx, q.dy);
         }
-        let (dx, dy) = (q.dx, q.dy);
-        if !(dx.is_finite() && dy.is_finite() && q.x.is_finite() && q.y.is_finite()) {
+        let (dx, dy) = rounded_direction(q.dx, q.dy);
+        let (px, py) = self.padded(q.x, q.y);
+        if !(dx.is_finite() && dy.is_finite() && px.is_finite() && py.is_finite()) {
             return None;
         }
-        let px = (q.x - self.origin.0) * self.inv_resolution;
-        let py = (q.y - self.origin.1) * self.inv_resolution;
-        let t_max = q.max_range * self.inv_resolution;
-        let t = entry_distance(px, py, dx, dy, self.width as f64, self.height as f64)?;
+        let t_max = self.range_in_cells(q.max_range);
+        let (w, h) = (self.width as f64, self.height as f64);
+        let t = entry_distance(px - 1.0, py - 1.0, dx, dy, w, h)?;
         // t_max may be NaN (a NaN range): such a ray sees nothing.
         if t > t_max || t_max.is_nan() {
             return None;
         }
-        // Walks run in padded coordinates: the raster's cell (0, 0) is padded cell (1, 1).
-        let (px, py) = (px + 1.0, py + 1.0);
         let cell = (
             ((px + t * dx) as i64).clamp(1, self.width),
             ((py + t * dy) as i64).clamp(1, self.height),
@@ -412,7 +466,7 @@ impl RayCaster {
         let code = self.codes[(w.cy * self.stride + w.cx) as usize];
         if code < WALK {
             return if code == WALL {
-                Step::Hit(w.t * self.resolution)
+                Step::Hit(f64::from(w.t) * self.resolution)
             } else {
                 Step::Miss
             };
@@ -425,7 +479,7 @@ impl RayCaster {
             w.t = t;
             let (x, y) = (w.px + t * w.dx, w.py + t * w.dy);
             debug_assert!(
-                x >= 0.0 && y >= 0.0 && x < self.stride as f64 && y < (self.height + 2) as f64
+                x >= 0.0 && y >= 0.0 && x < self.stride as f32 && y < (self.height + 2) as f32
             );
             // SAFETY: a jump never passes into a wall or the exit ring (the distance transform counts the
             // ring as walls), so x and y are finite and inside the padded raster, whose size fits i64.
@@ -438,8 +492,8 @@ impl RayCaster {
         } else {
             // To the next boundary, and into the neighbour across it (explicitly: a position
             // nudged past the boundary could round back when the ray runs almost along it).
-            let tx = (w.cx as f64 + w.off_x - w.px) * w.inv_dx;
-            let ty = (w.cy as f64 + w.off_y - w.py) * w.inv_dy;
+            let tx = (w.cx as f32 + w.off_x - w.px) * w.inv_dx;
+            let ty = (w.cy as f32 + w.off_y - w.py) * w.inv_dy;
             let x_first = tx < ty;
             let t = if x_first { tx } else { ty };
             if t > w.t_max {
@@ -462,9 +516,10 @@ impl RayCaster {
         dy: f64,
         max_range: f64,
     ) -> Option<f64> {
-        let px = (x - self.origin.0) * self.inv_resolution;
-        let py = (y - self.origin.1) * self.inv_resolution;
-        let t_max = max_range * self.inv_resolution;
+        let (px, py) = self.padded(x, y);
+        let (px, py) = (px - 1.0, py - 1.0);
+        let (dx, dy) = rounded_direction(dx, dy);
+        let t_max = self.range_in_cells(max_range);
         let mut t = entry_distance(px, py, dx, dy, self.width as f64, self.height as f64)?;
         let (step_x, step_y) = (if dx > 0.0 { 1 } else { -1 }, if dy > 0.0 { 1 } else { -1 });
         let mut cx = ((px + t * dx).floor() as i64).clamp(0, self.width - 1);
@@ -510,6 +565,12 @@ impl RayCaster {
             }
         }
     }
+}
+
+/// A direction rounded to single precision, as walks hold it.
+#[inline]
+fn rounded_direction(dx: f64, dy: f64) -> (f64, f64) {
+    (f64::from(dx as f32), f64::from(dy as f32))
 }
 
 /// The rays of a fan from (`x`, `y`) along `directions`, one query each.
@@ -570,10 +631,11 @@ mod tests {
     use crate::pose::pose;
     use rand::{RngExt, SeedableRng};
 
-    /// The same hit (to rounding) or the same miss.
+    /// The same hit, to single precision's rounding (a walk of up to 300 cells at 0.05 m holds
+    /// positions to ~1e-5 of a cell), or the same miss.
     fn assert_same(a: Option<f64>, b: Option<f64>) {
         match (a, b) {
-            (Some(x), Some(y)) => assert!((x - y).abs() < 1e-9, "{x} vs {y}"),
+            (Some(x), Some(y)) => assert!((x - y).abs() < 1e-5, "{x} vs {y}"),
             (None, None) => {}
             other => panic!("{other:?}"),
         }

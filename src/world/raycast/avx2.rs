@@ -1,57 +1,151 @@
-//! [`RayCaster::cast_many`] on AVX2: sixteen walks in flight as four groups of four f64 lanes.
+//! [`RayCaster::cast_many`] on AVX2: walks in flight as groups of eight f32 lanes.
 //!
 //! The scalar walker's steps are chains of dependent loads broken by a data-dependent branch
 //! (jump or boundary step) that mispredicts about every fourth step, and a mispredict throws
 //! away the other walks' work in flight. Here both moves are computed and blended, so nothing
-//! waits on a branch; the groups step in turn, so that one group's loads are in flight while the
-//! next group computes. Stopped lanes are refilled every few steps, not at each: a refill is a
-//! branch of its own, and a stopped lane idles harmlessly on the spot meanwhile. The four codes
-//! of a group are read by four scalar loads: on the Zen 4 this was measured on, a gather was
-//! slower (55 against 47 ns per beam on the cave's scans).
+//! waits on a branch; the groups step in turn, so that one group's gather is in flight while the
+//! next group computes.
+//!
+//! Refilling is branch-free too. The walks wait in a queue laid out by field; every few steps
+//! each group writes out the lanes that stopped and takes the next walks from the queue into
+//! them, one contiguous load and one lane permutation per field. A stopped lane idles on the
+//! spot until then (its state no longer changes, so it still reads as stopped at the round's
+//! end). Handing walks to lanes one at a time, with a branch per lane, took 40 % of the walker's
+//! time.
 //!
 //! The arithmetic is the scalar walker's, operation for operation (no fused multiply-add, the same
 //! order of additions), so both give bit-identical distances and the simulation does not depend
 //! on the processor it runs on.
 
-use super::{JUMP_UNIT, RayCaster, WALK, WALL, Walk, WalkSource};
+use super::{JUMP_UNIT, RayCaster, WALK, WALL, WalkSource};
 use std::arch::x86_64::*;
 
-/// Lanes per group (f64 in a 256-bit register).
-const WIDTH: usize = 4;
-/// Groups in flight, for the processor to overlap their loads' latency.
-const GROUPS: usize = 4;
-const LANES: usize = GROUPS * WIDTH;
-/// Steps between two refills of stopped lanes (a stopped lane stays where it stopped).
+/// Lanes per group (f32 in a 256-bit register).
+const WIDTH: usize = 8;
+/// Groups in flight, for the processor to overlap their gathers' latency (three variables in
+/// [`cast_many`]).
+const GROUPS: usize = 3;
+/// Steps between two refills of stopped lanes.
 const STEPS_PER_ROUND: usize = 4;
 
-/// Four walks, one register per quantity, positions and cells in cell units of the padded
-/// raster. Cell indices are held as f64 (exact below 2^53), converted to integers only to read
-/// the codes.
+/// The queue's fields, one array each.
+const PX: usize = 0;
+const PY: usize = 1;
+const DX: usize = 2;
+const DY: usize = 3;
+const INV_DX: usize = 4;
+const INV_DY: usize = 5;
+const T: usize = 6;
+const T_MAX: usize = 7;
+const CX: usize = 8;
+const CY: usize = 9;
+const FIELDS: usize = 10;
+
+/// For each set of stopped lanes (a bit mask), each lane's rank among them: the lane with rank
+/// r takes the r-th next walk of the queue.
+const RANKS: [[u8; WIDTH]; 1 << WIDTH] = {
+    let mut ranks = [[0; WIDTH]; 1 << WIDTH];
+    let mut mask = 0;
+    while mask < 1 << WIDTH {
+        let mut lane = 0;
+        while lane < WIDTH {
+            ranks[mask][lane] = (mask & ((1 << lane) - 1)).count_ones() as u8;
+            lane += 1;
+        }
+        mask += 1;
+    }
+    ranks
+};
+
+/// The walks that enter the raster, in order, by field, each field followed by `WIDTH` parked
+/// walks (all zero: on the exit cell in the padded raster's corner, where every step stops), so
+/// that eight consecutive entries can be read from any position up to `len`.
+struct Queue {
+    len: usize,
+    /// Entries per field (the rays' count and the parked walks).
+    stride: usize,
+    fields: Vec<f32>,
+    /// The ray each walk answers.
+    owner: Vec<usize>,
+}
+
+impl Queue {
+    /// The walks of `rays`; the rays that never enter the raster within range are answered in
+    /// `out` on the way.
+    fn new<S: WalkSource + ?Sized>(caster: &RayCaster, rays: &S, out: &mut [Option<f64>]) -> Self {
+        let n = rays.count();
+        let stride = n + WIDTH;
+        let mut fields = vec![0.0; FIELDS * stride];
+        let mut owner = Vec::with_capacity(n);
+        for (i, answer) in out.iter_mut().enumerate().take(n) {
+            let Some(w) = rays.walk(caster, i) else {
+                *answer = None;
+                continue;
+            };
+            let j = owner.len();
+            for (field, value) in [
+                (PX, w.px),
+                (PY, w.py),
+                (DX, w.dx),
+                (DY, w.dy),
+                (INV_DX, w.inv_dx),
+                (INV_DY, w.inv_dy),
+                (T, w.t),
+                (T_MAX, w.t_max),
+                (CX, w.cx as f32),
+                (CY, w.cy as f32),
+            ] {
+                fields[field * stride + j] = value;
+            }
+            owner.push(i);
+        }
+        Self {
+            len: owner.len(),
+            stride,
+            fields,
+            owner,
+        }
+    }
+
+    /// Eight consecutive entries of `field` from `start` (at most `len`).
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn eight(&self, field: usize, start: usize) -> __m256 {
+        let first = field * self.stride + start;
+        let values = &self.fields[first..first + WIDTH];
+        // SAFETY: `values` holds eight f32.
+        unsafe { _mm256_loadu_ps(values.as_ptr()) }
+    }
+}
+
+/// Eight walks, one register per quantity, positions and cells in cell units of the padded
+/// raster, and each lane's place in the queue (`len` for a parked lane). Cell indices are held as
+/// f32 (exact below 2^24), converted to integers only to read the codes.
 #[derive(Clone, Copy)]
 struct Group {
-    px: __m256d,
-    py: __m256d,
-    dx: __m256d,
-    dy: __m256d,
-    inv_dx: __m256d,
-    inv_dy: __m256d,
-    off_x: __m256d,
-    off_y: __m256d,
-    t: __m256d,
-    t_max: __m256d,
-    cx: __m256d,
-    cy: __m256d,
-    step_x: __m256d,
-    step_y: __m256d,
+    px: __m256,
+    py: __m256,
+    dx: __m256,
+    dy: __m256,
+    inv_dx: __m256,
+    inv_dy: __m256,
+    off_x: __m256,
+    off_y: __m256,
+    t: __m256,
+    t_max: __m256,
+    cx: __m256,
+    cy: __m256,
+    step_x: __m256,
+    step_y: __m256,
+    slot: __m256i,
 }
 
 impl Group {
-    /// Four idle lanes: each stands on the exit cell in the padded raster's corner, so every
-    /// step stops it where it is (and its stop is ignored).
+    /// Eight parked lanes (see [`Queue`]).
     #[inline]
     #[target_feature(enable = "avx2")]
-    fn parked() -> Self {
-        let zero = _mm256_setzero_pd();
+    fn parked(len: usize) -> Self {
+        let zero = _mm256_setzero_ps();
         Self {
             px: zero,
             py: zero,
@@ -67,62 +161,93 @@ impl Group {
             cy: zero,
             step_x: zero,
             step_y: zero,
+            slot: _mm256_set1_epi32(len as i32),
         }
     }
 
-    /// Puts walk `w` in lane `lane`, in registers (a scalar store read back by a vector load
-    /// would stall the next step).
+    /// Writes the distance (cells) of each lane in `stopped` that is on a wall to its slot of
+    /// `walked`, NaN for the others; lanes not in `stopped` write NaN to the spare slot.
     #[inline]
     #[target_feature(enable = "avx2")]
-    fn load(&mut self, lane: usize, w: &Walk) {
-        let m = lane_mask(lane);
-        let put = |v: __m256d, x: f64| _mm256_blendv_pd(v, _mm256_set1_pd(x), m);
-        self.px = put(self.px, w.px);
-        self.py = put(self.py, w.py);
-        self.dx = put(self.dx, w.dx);
-        self.dy = put(self.dy, w.dy);
-        self.inv_dx = put(self.inv_dx, w.inv_dx);
-        self.inv_dy = put(self.inv_dy, w.inv_dy);
-        self.off_x = put(self.off_x, w.off_x);
-        self.off_y = put(self.off_y, w.off_y);
-        self.t = put(self.t, w.t);
-        self.t_max = put(self.t_max, w.t_max);
-        self.cx = put(self.cx, w.cx as f64);
-        self.cy = put(self.cy, w.cy as f64);
-        self.step_x = put(self.step_x, w.step_x as f64);
-        self.step_y = put(self.step_y, w.step_y as f64);
+    fn emit(&self, walked: &mut [f32], stopped: __m256, on_wall: __m256) {
+        let spare = (walked.len() - 1) as i32;
+        let t = _mm256_blendv_ps(_mm256_set1_ps(f32::NAN), self.t, on_wall);
+        let slot = _mm256_castps_si256(_mm256_blendv_ps(
+            _mm256_castsi256_ps(_mm256_set1_epi32(spare)),
+            _mm256_castsi256_ps(self.slot),
+            stopped,
+        ));
+        let (mut ts, mut slots) = ([0.0f32; WIDTH], [0i32; WIDTH]);
+        // SAFETY: each array holds eight 32-bit values.
+        unsafe {
+            _mm256_storeu_ps(ts.as_mut_ptr(), t);
+            _mm256_storeu_si256(slots.as_mut_ptr().cast(), slot);
+        }
+        for (s, t) in slots.iter().zip(ts) {
+            walked[*s as usize] = t;
+        }
     }
 
-    /// Parks lane `lane` (see [`Group::parked`]).
+    /// Gives the lanes in `stopped` the next walks of `queue` from `*next` on, in lane order
+    /// (parked walks once the queue is empty), and moves `*next` past them.
+    ///
+    /// # Safety
+    /// The processor must support AVX2. (Not a `target_feature` function: those cannot be
+    /// inlined by force, and the compiler would leave this one out of the loop.)
+    #[inline(always)]
+    unsafe fn refill(&mut self, queue: &Queue, next: &mut usize, stopped: __m256) {
+        // SAFETY: the processor has AVX2 (this function's contract).
+        unsafe {
+            let mask = _mm256_movemask_ps(stopped) as usize;
+            // SAFETY: a row of RANKS holds eight bytes.
+            let rank = _mm256_cvtepu8_epi32(_mm_loadl_epi64(RANKS[mask].as_ptr().cast()));
+            let start = *next;
+            let take = |v: __m256, field: usize| {
+                _mm256_blendv_ps(
+                    v,
+                    _mm256_permutevar8x32_ps(queue.eight(field, start), rank),
+                    stopped,
+                )
+            };
+            self.px = take(self.px, PX);
+            self.py = take(self.py, PY);
+            self.dx = take(self.dx, DX);
+            self.dy = take(self.dy, DY);
+            self.inv_dx = take(self.inv_dx, INV_DX);
+            self.inv_dy = take(self.inv_dy, INV_DY);
+            self.t = take(self.t, T);
+            self.t_max = take(self.t_max, T_MAX);
+            self.cx = take(self.cx, CX);
+            self.cy = take(self.cy, CY);
+            // As `Walk::along`: the boundary ahead is at cell + 1 moving up (+0 counts as up), at
+            // cell + 0 moving down.
+            let zero = _mm256_setzero_ps();
+            let one = _mm256_set1_ps(1.0);
+            let up_x = _mm256_cmp_ps::<_CMP_GE_OQ>(self.dx, zero);
+            let up_y = _mm256_cmp_ps::<_CMP_GE_OQ>(self.dy, zero);
+            self.off_x = _mm256_and_ps(up_x, one);
+            self.off_y = _mm256_and_ps(up_y, one);
+            self.step_x = _mm256_blendv_ps(_mm256_set1_ps(-1.0), one, up_x);
+            self.step_y = _mm256_blendv_ps(_mm256_set1_ps(-1.0), one, up_y);
+            let len = _mm256_set1_epi32(queue.len as i32);
+            let slot =
+                _mm256_min_epi32(_mm256_add_epi32(_mm256_set1_epi32(start as i32), rank), len);
+            self.slot = _mm256_castps_si256(_mm256_blendv_ps(
+                _mm256_castsi256_ps(self.slot),
+                _mm256_castsi256_ps(slot),
+                stopped,
+            ));
+            *next = (start + mask.count_ones() as usize).min(queue.len);
+        }
+    }
+
+    /// True when some lane holds a walk (not parked).
     #[inline]
     #[target_feature(enable = "avx2")]
-    fn park(&mut self, lane: usize) {
-        let m = lane_mask(lane);
-        let zero = _mm256_setzero_pd();
-        self.cx = _mm256_blendv_pd(self.cx, zero, m);
-        self.cy = _mm256_blendv_pd(self.cy, zero, m);
+    fn live(&self, len: usize) -> bool {
+        let walking = _mm256_cmpgt_epi32(_mm256_set1_epi32(len as i32), self.slot);
+        _mm256_movemask_epi8(walking) != 0
     }
-
-    /// The distance walked by lane `lane`, in cells.
-    #[inline]
-    #[target_feature(enable = "avx2")]
-    fn t_of(&self, lane: usize) -> f64 {
-        let mut t = [0.0; WIDTH];
-        // SAFETY: `t` holds four f64.
-        unsafe { _mm256_storeu_pd(t.as_mut_ptr(), self.t) };
-        t[lane]
-    }
-}
-
-/// All ones in lane `lane` of four, zeros elsewhere.
-#[inline]
-#[target_feature(enable = "avx2")]
-fn lane_mask(lane: usize) -> __m256d {
-    let i = lane as i64;
-    _mm256_castsi256_pd(_mm256_cmpeq_epi64(
-        _mm256_set1_epi64x(i),
-        _mm256_set_epi64x(3, 2, 1, 0),
-    ))
 }
 
 /// True when this processor can run [`cast_many`].
@@ -140,117 +265,105 @@ pub(super) unsafe fn cast_many<S: WalkSource + ?Sized>(
     rays: &S,
     out: &mut [Option<f64>],
 ) {
-    // The groups are only ever indexed by constants (see `in_group`): indexed by a variable,
-    // they would live in memory, and a lane written there would be read back by the next step's
-    // vector load before the write had landed.
-    let mut groups = [Group::parked(); GROUPS];
-    let mut owner = [usize::MAX; LANES];
+    let queue = Queue::new(caster, rays, out);
+    // Each walk's distance in cells, NaN for a miss; one spare slot for lanes with nothing to say.
+    let mut walked = vec![f32::NAN; queue.len + 1];
+    let all = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
+    let zero = _mm256_setzero_ps();
+    let stride = _mm256_set1_epi32(caster.stride as i32);
     let mut next = 0;
-    let mut busy = 0u32;
-    for (k, o) in owner.iter_mut().enumerate() {
-        if let Some((w, i)) = caster.next_walk(rays, out, &mut next) {
-            in_group(&mut groups, k, |g, lane| g.load(lane, &w));
-            *o = i;
-            busy |= 1 << k;
+    // Three groups as three variables, not an array: through an array's memory, the compiler
+    // turns each blend of a refill into a masked store, and the next step's loads wait for it.
+    let [mut g0, mut g1, mut g2] = [Group::parked(queue.len); GROUPS];
+    // Every lane starts parked: stopped, and off any wall.
+    let [mut last0, mut last1, mut last2] = [(all, zero); GROUPS];
+    macro_rules! each_group {
+        (|$g:ident, $last:ident| $body:block) => {{
+            let ($g, $last) = (&mut g0, &mut last0);
+            $body
         }
+        {
+            let ($g, $last) = (&mut g1, &mut last1);
+            $body
+        }
+        {
+            let ($g, $last) = (&mut g2, &mut last2);
+            $body
+        }};
     }
-    let stride = _mm_set1_epi32(caster.stride as i32);
-    while busy != 0 {
-        let mut stopped = 0u32;
-        let mut hit = 0u32;
+    loop {
+        let mut live = false;
+        each_group!(|g, last| {
+            let (stopped, on_wall) = *last;
+            g.emit(&mut walked, stopped, on_wall);
+            // SAFETY: the processor has AVX2 (this function's contract).
+            unsafe { g.refill(&queue, &mut next, stopped) };
+            live |= g.live(queue.len);
+        });
+        if !live {
+            break;
+        }
         for _ in 0..STEPS_PER_ROUND {
-            for (g, group) in groups.iter_mut().enumerate() {
-                let (s, h) = step(caster, group, stride);
-                stopped |= s << (g * WIDTH);
-                hit |= h << (g * WIDTH);
-            }
+            each_group!(|g, last| {
+                *last = step(caster, g, stride);
+            });
         }
-        let mut done = stopped & busy;
-        while done != 0 {
-            let k = done.trailing_zeros() as usize;
-            done &= done - 1;
-            let walked = in_group(&mut groups, k, |g, lane| g.t_of(lane));
-            out[owner[k]] = (hit & (1 << k) != 0).then_some(walked * caster.resolution);
-            match caster.next_walk(rays, out, &mut next) {
-                Some((w, i)) => {
-                    in_group(&mut groups, k, |g, lane| g.load(lane, &w));
-                    owner[k] = i;
-                }
-                None => {
-                    in_group(&mut groups, k, |g, lane| g.park(lane));
-                    busy &= !(1 << k);
-                }
-            }
-        }
+    }
+    for (&ray, &cells) in queue.owner.iter().zip(&walked) {
+        out[ray] = (!cells.is_nan()).then(|| f64::from(cells) * caster.resolution);
     }
 }
 
-/// `f(group, lane)` for lane `k` of all, with the group picked by a constant index.
-#[inline(always)]
-fn in_group<R>(
-    groups: &mut [Group; GROUPS],
-    k: usize,
-    f: impl FnOnce(&mut Group, usize) -> R,
-) -> R {
-    let lane = k % WIDTH;
-    match k / WIDTH {
-        0 => f(&mut groups[0], lane),
-        1 => f(&mut groups[1], lane),
-        2 => f(&mut groups[2], lane),
-        _ => f(&mut groups[3], lane),
-    }
-}
-
-/// One step of a group's four walks. Returns the lanes that stopped (a wall, the exit ring, or
-/// the range reached; their state is left as it was) and, of those, the ones on a wall.
+/// One step of a group's eight walks. Returns the lanes that are stopped (a wall, the exit ring,
+/// or the range reached; their state is left as it was, so they stay stopped) and those on a wall.
 #[inline]
 #[target_feature(enable = "avx2")]
-fn step(caster: &RayCaster, w: &mut Group, stride: __m128i) -> (u32, u32) {
+fn step(caster: &RayCaster, w: &mut Group, stride: __m256i) -> (__m256, __m256) {
     let (cx, cy, t) = (w.cx, w.cy, w.t);
-    let index = _mm_add_epi32(
-        _mm_mullo_epi32(_mm256_cvttpd_epi32(cy), stride),
-        _mm256_cvttpd_epi32(cx),
+    let index = _mm256_add_epi32(
+        _mm256_mullo_epi32(_mm256_cvttps_epi32(cy), stride),
+        _mm256_cvttps_epi32(cx),
     );
-    // Every lane's cell lies in the padded raster: a walk never leaves it, and a parked lane
-    // stands on its corner. The reads are bounds-checked all the same; the check never fails and
-    // costs a predicted branch.
-    let codes = &caster.codes;
-    let at = |i: i32| i32::from(codes[i as usize]);
-    let code = _mm256_cvtepi32_pd(_mm_set_epi32(
-        at(_mm_extract_epi32::<3>(index)),
-        at(_mm_extract_epi32::<2>(index)),
-        at(_mm_extract_epi32::<1>(index)),
-        at(_mm_extract_epi32::<0>(index)),
-    ));
-    let walk_code = _mm256_set1_pd(f64::from(WALK));
-    let zero = _mm256_setzero_pd();
-    // The scalar walker's table, (code − WALK)·JUMP_UNIT above WALK and 0 below, exactly.
-    let jump = _mm256_mul_pd(
-        _mm256_max_pd(_mm256_sub_pd(code, walk_code), zero),
-        _mm256_set1_pd(JUMP_UNIT),
+    let code = read_codes(caster, index);
+    let walk_code = _mm256_set1_epi32(i32::from(WALK));
+    // The scalar walker's table, (code − WALK)·JUMP_UNIT above WALK and 0 below, exactly; the
+    // code's tests in integers, a cycle each, off the float pipes' longer latencies.
+    let jump = _mm256_mul_ps(
+        _mm256_cvtepi32_ps(_mm256_max_epi32(
+            _mm256_sub_epi32(code, walk_code),
+            _mm256_setzero_si256(),
+        )),
+        _mm256_set1_ps(JUMP_UNIT),
     );
-    let jumping = _mm256_cmp_pd::<_CMP_GT_OQ>(jump, zero);
-    let tx = _mm256_mul_pd(_mm256_sub_pd(_mm256_add_pd(cx, w.off_x), w.px), w.inv_dx);
-    let ty = _mm256_mul_pd(_mm256_sub_pd(_mm256_add_pd(cy, w.off_y), w.py), w.inv_dy);
-    let x_first = _mm256_cmp_pd::<_CMP_LT_OQ>(tx, ty);
-    let t_walk = _mm256_max_pd(t, _mm256_blendv_pd(ty, tx, x_first));
-    let t_new = _mm256_blendv_pd(t_walk, _mm256_add_pd(t, jump), jumping);
-    let stop = _mm256_or_pd(
-        _mm256_cmp_pd::<_CMP_LT_OQ>(code, walk_code),
-        _mm256_cmp_pd::<_CMP_GT_OQ>(t_new, w.t_max),
-    );
+    let jumping = _mm256_castsi256_ps(_mm256_cmpgt_epi32(code, walk_code));
+    let ended = _mm256_castsi256_ps(_mm256_cmpgt_epi32(walk_code, code));
+    let on_wall = _mm256_castsi256_ps(_mm256_cmpeq_epi32(code, _mm256_set1_epi32(i32::from(WALL))));
+    let tx = _mm256_mul_ps(_mm256_sub_ps(_mm256_add_ps(cx, w.off_x), w.px), w.inv_dx);
+    let ty = _mm256_mul_ps(_mm256_sub_ps(_mm256_add_ps(cy, w.off_y), w.py), w.inv_dy);
+    let x_first = _mm256_cmp_ps::<_CMP_LT_OQ>(tx, ty);
+    let t_walk = _mm256_max_ps(t, _mm256_blendv_ps(ty, tx, x_first));
+    let t_new = _mm256_blendv_ps(t_walk, _mm256_add_ps(t, jump), jumping);
+    let stop = _mm256_or_ps(ended, _mm256_cmp_ps::<_CMP_GT_OQ>(t_new, w.t_max));
     const TRUNCATE: i32 = _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC;
-    let jx = _mm256_round_pd::<TRUNCATE>(_mm256_add_pd(w.px, _mm256_mul_pd(t_new, w.dx)));
-    let jy = _mm256_round_pd::<TRUNCATE>(_mm256_add_pd(w.py, _mm256_mul_pd(t_new, w.dy)));
-    let wx = _mm256_add_pd(cx, _mm256_and_pd(x_first, w.step_x));
-    let wy = _mm256_add_pd(cy, _mm256_andnot_pd(x_first, w.step_y));
-    let nx = _mm256_blendv_pd(wx, jx, jumping);
-    let ny = _mm256_blendv_pd(wy, jy, jumping);
-    w.cx = _mm256_blendv_pd(nx, cx, stop);
-    w.cy = _mm256_blendv_pd(ny, cy, stop);
-    w.t = _mm256_blendv_pd(t_new, t, stop);
-    let on_wall = _mm256_cmp_pd::<_CMP_EQ_OQ>(code, _mm256_set1_pd(f64::from(WALL)));
-    let stopped = _mm256_movemask_pd(stop) as u32;
-    let hit = _mm256_movemask_pd(on_wall) as u32;
-    (stopped, hit & stopped)
+    let jx = _mm256_round_ps::<TRUNCATE>(_mm256_add_ps(w.px, _mm256_mul_ps(t_new, w.dx)));
+    let jy = _mm256_round_ps::<TRUNCATE>(_mm256_add_ps(w.py, _mm256_mul_ps(t_new, w.dy)));
+    let wx = _mm256_add_ps(cx, _mm256_and_ps(x_first, w.step_x));
+    let wy = _mm256_add_ps(cy, _mm256_andnot_ps(x_first, w.step_y));
+    let nx = _mm256_blendv_ps(wx, jx, jumping);
+    let ny = _mm256_blendv_ps(wy, jy, jumping);
+    w.cx = _mm256_blendv_ps(nx, cx, stop);
+    w.cy = _mm256_blendv_ps(ny, cy, stop);
+    w.t = _mm256_blendv_ps(t_new, t, stop);
+    (stop, on_wall)
+}
+
+/// The codes of the eight cells at `index` (padded raster), as i32.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn read_codes(caster: &RayCaster, index: __m256i) -> __m256i {
+    // SAFETY: every lane's cell lies in the padded raster (a walk never leaves it, and a parked
+    // lane stands on its corner), and the four bytes read from a cell's code on end at most
+    // GATHER_SLACK bytes past the last cell's, which the codes hold.
+    let words = unsafe { _mm256_i32gather_epi32::<1>(caster.codes.as_ptr().cast::<i32>(), index) };
+    _mm256_and_si256(words, _mm256_set1_epi32(0xFF))
 }
