@@ -41,7 +41,7 @@ const JUMP_UNIT: f32 = 0.25;
 /// Rays advanced together by [`RayCaster::cast_many`].
 const LANES: usize = 8;
 /// The longest side, in cells, of a world's raster. The walks hold positions in single
-/// precision, to 2⁻⁷ of a cell this far from the origin (and a cell index exactly, which stops
+/// precision, to 2⁻⁸ of a cell this far from the origin (and a cell index exactly, which stops
 /// at 2²⁴).
 pub const MAX_WORLD_SIDE: usize = 1 << 16;
 /// Bytes after the last cell's code that a four-byte read from it may touch.
