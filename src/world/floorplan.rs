@@ -8,7 +8,7 @@
 //! turned by its heading. `boundary 1` adds a thin wall along that box.
 
 use super::World;
-use super::raycast::MAX_WORLD_SIDE;
+use super::raycast::side_past_the_limit;
 use crate::error::{Error, Result};
 use crate::grid::GridGeometry;
 use crate::grid::map_server::read_gray_image_within;
@@ -138,10 +138,8 @@ impl World {
                 "{cols} × {rows} cells of {cell} m is over the limit of {max_cells} cells"
             )));
         }
-        if cols.max(rows) > MAX_WORLD_SIDE as f64 {
-            return Err(bad(format!(
-                "{cols} × {rows} cells of {cell} m: a world's side may not pass {MAX_WORLD_SIDE} cells"
-            )));
+        if let Some(why) = side_past_the_limit(cols as usize, rows as usize) {
+            return Err(bad(format!("{why} (cells of {cell} m)")));
         }
         let geometry = GridGeometry::new(cell, pose(lo.x, lo.y, 0.0), cols as usize, rows as usize)
             .ok_or_else(|| bad("the floorplan's placement gives no valid raster".into()))?;
@@ -332,5 +330,19 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("over the limit"), "{err}");
+        // A strip within the cell budget but longer than the walks allow.
+        let strip = BitmapPlacement {
+            size: [1400.0, 0.02],
+            ..placement
+        };
+        let err = World::from_stage_floorplan(&framed, 0.02, &strip, &[], 1 << 20)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("b.png")
+                && err.contains("70000 × 1 cells")
+                && err.contains("may not pass"),
+            "{err}"
+        );
     }
 }

@@ -4,7 +4,7 @@ use crate::error::{Error, Result};
 use crate::grid::map_server::{GrayImage, decode_gray_image, read_gray_image};
 use crate::grid::{GridGeometry, MapServerMap, map_server};
 use crate::pose::pose;
-use crate::world::raycast::MAX_WORLD_SIDE;
+use crate::world::raycast::side_past_the_limit;
 use nalgebra::Point2;
 use std::path::Path;
 
@@ -38,14 +38,8 @@ impl World {
     }
 
     fn from_image(image: &Path, img: GrayImage, resolution: f64, origin: [f64; 2]) -> Result<Self> {
-        if img.width.max(img.height) > MAX_WORLD_SIDE {
-            return Err(Error::bad_input(
-                image,
-                format!(
-                    "{} × {} pixels: a world's side may not pass {MAX_WORLD_SIDE} cells",
-                    img.width, img.height
-                ),
-            ));
+        if let Some(why) = side_past_the_limit(img.width, img.height) {
+            return Err(Error::bad_input(image, why));
         }
         let geometry = GridGeometry::new(
             resolution,
@@ -170,6 +164,7 @@ impl World {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::world::raycast::MAX_WORLD_SIDE;
 
     fn boxed(n: usize) -> World {
         World::walled_square(n, 0.1)

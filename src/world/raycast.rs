@@ -38,12 +38,19 @@ const EXIT: u8 = 1;
 const WALK: u8 = 2;
 /// Jumps are stored in units of this many cells.
 const JUMP_UNIT: f32 = 0.25;
-/// Rays advanced together by [`RayCaster::cast_many`].
+/// Rays the portable walker interleaves.
 const LANES: usize = 8;
 /// The longest side, in cells, of a world's raster. The walks hold positions in single
 /// precision, to 2⁻⁸ of a cell this far from the origin (and a cell index exactly, which stops
 /// at 2²⁴).
 pub const MAX_WORLD_SIDE: usize = 1 << 16;
+
+/// Why a `width` × `height` raster is too long a world for the walks, if it is.
+pub fn side_past_the_limit(width: usize, height: usize) -> Option<String> {
+    (width.max(height) > MAX_WORLD_SIDE).then(|| {
+        format!("{width} × {height} cells: a world's side may not pass {MAX_WORLD_SIDE} cells")
+    })
+}
 /// Bytes after the last cell's code that a four-byte read from it may touch.
 const GATHER_SLACK: usize = 3;
 /// The smallest direction component a walk divides by.
@@ -205,10 +212,9 @@ impl RayCaster {
     pub fn new(world: &World) -> Self {
         let g = world.geometry();
         let (w, h) = (g.width(), g.height());
-        assert!(
-            w.max(h) <= MAX_WORLD_SIDE,
-            "a {w} × {h} raster: a world's side may not pass {MAX_WORLD_SIDE} cells"
-        );
+        if let Some(why) = side_past_the_limit(w, h) {
+            panic!("{why}");
+        }
         let (pw, ph) = (w + 2, h + 2);
         let mut blocked = vec![true; pw * ph];
         for row in 0..h {

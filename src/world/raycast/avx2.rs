@@ -327,7 +327,7 @@ fn step(caster: &RayCaster, w: &mut Group, stride: __m256i) -> (__m256, __m256) 
     let code = read_codes(caster, index);
     let walk_code = _mm256_set1_epi32(i32::from(WALK));
     // The scalar walker's table, (code − WALK)·JUMP_UNIT above WALK and 0 below, exactly; the
-    // code's tests in integers, a cycle each, off the float pipes' longer latencies.
+    // code's tests on the integers as read.
     let jump = _mm256_mul_ps(
         _mm256_cvtepi32_ps(_mm256_max_epi32(
             _mm256_sub_epi32(code, walk_code),
