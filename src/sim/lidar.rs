@@ -38,6 +38,10 @@ pub struct Lidar {
     /// replaces a sine and cosine per beam.
     bearings: Vec<(f64, f64)>,
     rng: ChaCha8Rng,
+    /// A scan's beam directions in the world and the walker's answers, kept between scans so
+    /// that a scan allocates only the ranges it returns.
+    directions: Vec<(f64, f64)>,
+    hits: Vec<Option<f64>>,
 }
 
 impl Lidar {
@@ -54,6 +58,8 @@ impl Lidar {
             increment,
             bearings,
             rng: rng_for(seed, robot, Stream::Lidar),
+            directions: Vec::new(),
+            hits: Vec::new(),
         }
     }
 
@@ -65,38 +71,55 @@ impl Lidar {
     /// A scan from `sensor` (world pose), seeing the walls of `caster` and `bodies` (the robot's own
     /// body excluded by the caller). Ranges are noisy; [`NO_RETURN`] marks beams without a hit.
     pub fn scan(&mut self, caster: &RayCaster, sensor: &Pose2, bodies: &[Body]) -> Vec<f32> {
-        let mut exact = self.exact_ranges(caster, sensor, bodies);
+        let (mut directions, mut hits) = (
+            std::mem::take(&mut self.directions),
+            std::mem::take(&mut self.hits),
+        );
+        let mut ranges = self.ranges(caster, sensor, bodies, &mut directions, &mut hits);
+        (self.directions, self.hits) = (directions, hits);
         let sigma = self.spec.noise_sigma;
         let max = self.spec.max_range;
-        for r in exact.iter_mut() {
+        for r in ranges.iter_mut() {
             if r.is_finite() {
                 let n: f64 = self.rng.sample(StandardNormal);
                 *r = ((*r as f64) + sigma * n).clamp(0.0, max) as f32;
             }
         }
-        exact
+        ranges
     }
 
     /// Noiseless ranges (no noise drawn).
     pub fn exact_ranges(&self, caster: &RayCaster, sensor: &Pose2, bodies: &[Body]) -> Vec<f32> {
+        self.ranges(caster, sensor, bodies, &mut Vec::new(), &mut Vec::new())
+    }
+
+    fn ranges(
+        &self,
+        caster: &RayCaster,
+        sensor: &Pose2,
+        bodies: &[Body],
+        directions: &mut Vec<(f64, f64)>,
+        hits: &mut Vec<Option<f64>>,
+    ) -> Vec<f32> {
         let n = self.spec.beams;
         debug_assert_eq!(n, self.bearings.len());
-        let max = self.spec.max_range;
         let (sx, sy) = (sensor.translation.x, sensor.translation.y);
         let heading = sensor.rotation.angle();
         let (sh, ch) = heading.sin_cos();
-        let directions: Vec<(f64, f64)> = self
-            .bearings
-            .iter()
-            .map(|&(cb, sb)| (ch * cb - sh * sb, sh * cb + ch * sb))
-            .collect();
-        let mut hits = vec![None; n];
-        caster.cast_fan(sx, sy, &directions, max, &mut hits);
+        directions.clear();
+        directions.extend(
+            self.bearings
+                .iter()
+                .map(|&(cb, sb)| (ch * cb - sh * sb, sh * cb + ch * sb)),
+        );
+        hits.clear();
+        hits.resize(n, None);
+        caster.cast_fan(sx, sy, directions, self.spec.max_range, hits);
         let mut ranges: Vec<f32> = hits
             .iter()
             .map(|h| h.map_or(NO_RETURN, |d| d as f32))
             .collect();
-        self.add_bodies(&mut ranges, sensor, bodies, &directions);
+        self.add_bodies(&mut ranges, sensor, bodies, directions);
         ranges
     }
 
