@@ -50,9 +50,11 @@ const CONTACT_MARGIN: f64 = 0.05;
 const CLEARANCE_CROWD: usize = 64;
 
 /// Scans due at once from which they are spread over the cores. The pool's threads are started
-/// once, so handing a scan to another core costs far less than a scan: two or three robots of
-/// Stage's `simple.world` (180 beams) simulate 1.27–1.29 times as fast so as on one core.
-const PARALLEL_SCANS: usize = 2;
+/// once, but a sleeping one can take longer to wake than a scan takes: with two scans due, the
+/// calling thread's one scan did not cover the wait often enough (two robots of Stage's
+/// `simple.world` ran 0.78-1.27 times as fast so, depending on the hour), with three its two did
+/// (three robots 1.09-1.22 times).
+const PARALLEL_SCANS: usize = 3;
 
 /// A running simulation.
 pub struct Simulation {
