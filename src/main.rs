@@ -877,6 +877,22 @@ fn evaluate_pieces(
             results.iter().filter(|r| r.truth.is_some()).count()
         );
     }
+    for r in results
+        .iter()
+        .filter(|r| !r.broken && r.outcome == Outcome::WrongMerge)
+    {
+        if let Some(res) = r.reference_residual_m {
+            println!(
+                "wrong merge {} + {}: {:.2}° and {:.3} m off; B's scans near A lie {:.3} m RMS from their corrected poses when placed by the merge, {:.3} m by the truth",
+                r.a,
+                r.b,
+                r.rotation_error_deg.unwrap_or(f64::NAN),
+                r.translation_error_m.unwrap_or(f64::NAN),
+                res.merge,
+                res.truth
+            );
+        }
+    }
     if let Some(dir) = save_cases {
         mrmap::evaluate::saved_cases::save_cases(&dir, pieces, cases, &results)?;
     }

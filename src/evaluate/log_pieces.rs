@@ -307,6 +307,37 @@ pub struct RealCase {
     pub refinement: Option<(f64, f64)>,
     /// A piece's SLAM broke near the shared area: not the merger's case.
     pub broken: bool,
+    /// What the corrected poses can say of any transform between the two maps; `None` where
+    /// they are not at hand (different buildings, saved cases).
+    pub reference: Option<ReferenceCheck>,
+}
+
+/// A's frame in the log's frame, fitted over A's scans near B, and B's scans near A: with them,
+/// any transform between the two maps places B's SLAM poses in the log's frame, to be compared
+/// with the corrected ones. A merge beyond the tolerance that the corrected poses fit about as
+/// well as the truth lies within what the reference can tell.
+#[derive(Debug, Clone)]
+pub struct ReferenceCheck {
+    a_in_log: Pose2,
+    b_near: Vec<usize>,
+}
+
+impl ReferenceCheck {
+    /// RMS distance (m) between B's SLAM positions near A, placed in the log's frame through
+    /// `b_in_a`, and their corrected positions.
+    pub fn residual_m(&self, pb: &PieceMap, b_in_a: &Pose2) -> f64 {
+        let placed = self.a_in_log * b_in_a;
+        let sum: f64 = self
+            .b_near
+            .iter()
+            .map(|&i| {
+                ((placed * pb.trajectory[i]).translation.vector
+                    - pb.reference[i].translation.vector)
+                    .norm_squared()
+            })
+            .sum();
+        (sum / self.b_near.len().max(1) as f64).sqrt()
+    }
 }
 
 /// The known cells' centroid of `map`, in its frame.
@@ -401,6 +432,15 @@ pub fn same_building_cases(
                 refinement,
                 broken: ra > BROKEN_LOCAL_RESIDUAL_M.max(2.0 * res)
                     || rb > BROKEN_LOCAL_RESIDUAL_M.max(2.0 * res),
+                reference: Some(ReferenceCheck {
+                    a_in_log: fa,
+                    // As the fit: all of B's scans when too few lie near A.
+                    b_near: if near_b.len() >= 5 {
+                        near_b
+                    } else {
+                        (0..pb.trajectory.len()).collect()
+                    },
+                }),
             });
         }
     }
@@ -469,6 +509,19 @@ pub struct RealCaseResult {
     pub truth_fit: Option<Hypothesis>,
     /// The truth (pose of B's frame in A's frame: x, y, θ), if the pieces share a building.
     pub truth: Option<[f64; 3]>,
+    /// RMS distance (m) of B's SLAM positions near A from the corrected ones, B placed by the
+    /// truth and by the merge ([`ReferenceCheck`]): a merge beyond the tolerance whose figure is
+    /// near the truth's is one the reference cannot tell from the truth.
+    pub reference_residual_m: Option<ReferenceResiduals>,
+}
+
+/// [`RealCaseResult::reference_residual_m`].
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct ReferenceResiduals {
+    /// B placed by the truth.
+    pub truth: f64,
+    /// B placed by the merge.
+    pub merge: f64,
 }
 
 /// Aligns one case and judges it.
@@ -529,6 +582,16 @@ pub fn run_case(case: &RealCase, pieces: &[PieceMap], options: &AlignOptions) ->
             let (x, y, th) = xy_theta(&t);
             [x, y, th]
         }),
+        reference_residual_m: case
+            .reference
+            .as_ref()
+            .zip(case.truth)
+            .zip(alignment.transform())
+            .filter(|_| !pb.trajectory.is_empty())
+            .map(|((check, truth), found)| ReferenceResiduals {
+                truth: check.residual_m(pb, &truth),
+                merge: check.residual_m(pb, &found),
+            }),
     }
 }
 
@@ -646,6 +709,7 @@ fn different_building_cases(
                 local_residual_m: (0.0, 0.0),
                 refinement: None,
                 broken: false,
+                reference: None,
             });
         }
     }
@@ -718,6 +782,48 @@ pub fn summarise_by(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// B's SLAM poses placed through A's fitted frame and a transform between the maps: zero
+    /// residual at the transform the two frames imply, and the offset's size when the
+    /// transform is shifted by it.
+    #[test]
+    fn the_reference_check_measures_a_transform_against_the_corrected_poses() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..10 {
+            let mut random_pose = || {
+                pose(
+                    rng.random_range(-30.0..30.0),
+                    rng.random_range(-30.0..30.0),
+                    rng.random_range(-3.1..3.1),
+                )
+            };
+            let (a_in_log, b_in_log) = (random_pose(), random_pose());
+            let trajectory: Vec<Pose2> = (0..40)
+                .map(|k| pose(0.3 * k as f64, (0.2 * k as f64).sin(), 0.05 * k as f64))
+                .collect();
+            let reference = trajectory.iter().map(|p| b_in_log * p).collect();
+            let g = crate::grid::GridGeometry::new(0.1, Pose2::identity(), 4, 4).unwrap();
+            let pb = PieceMap {
+                building: "b".into(),
+                index: 1,
+                scans: (0, 40),
+                map: OccupancyGrid::from_states(g, &[CellState::Free; 16]),
+                trajectory,
+                reference,
+                frame_in_log: b_in_log,
+                fit_residual_m: 0.0,
+            };
+            let check = ReferenceCheck {
+                a_in_log,
+                b_near: (10..30).collect(),
+            };
+            let truth = a_in_log.inverse() * b_in_log;
+            assert!(check.residual_m(&pb, &truth) < 1e-9);
+            // A shift of 0.2 m in A's frame moves every placed pose by 0.2 m.
+            let shifted = pose(0.12, -0.16, 0.0) * truth;
+            assert!((check.residual_m(&pb, &shifted) - 0.2).abs() < 1e-9);
+        }
+    }
 
     #[test]
     fn the_rigid_fit_recovers_a_known_transform_and_reports_the_noise_left() {

@@ -142,6 +142,7 @@ pub fn load_cases(dir: &Path) -> Result<(Vec<PieceMap>, Vec<RealCase>)> {
             local_residual_m: s.local_residual_m,
             refinement: None,
             broken: s.broken,
+            reference: None,
         });
     }
     Ok((pieces, cases))
@@ -190,6 +191,7 @@ mod tests {
                 local_residual_m: (0.05, 0.07),
                 refinement: None,
                 broken: false,
+                reference: None,
             },
             RealCase {
                 a: 1,
@@ -199,6 +201,7 @@ mod tests {
                 local_residual_m: (0.0, 0.0),
                 refinement: None,
                 broken: true,
+                reference: None,
             },
         ];
         let results: Vec<RealCaseResult> = cases
