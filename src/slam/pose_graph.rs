@@ -10,6 +10,7 @@
 //! 23 ms against 9.5 s at 4000: without a fill-reducing ordering the closures fill the factor.
 
 use crate::pose::{Pose2, normalize_angle, pose, xy_theta};
+use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
 use faer::sparse::{SparseColMat, Triplet};
 use nalgebra::{Matrix3, Vector3};
 use std::collections::BTreeMap;
@@ -200,13 +201,16 @@ impl PoseGraph {
         }
         let mut cost = initial_cost;
         let mut lambda = 1e-4;
+        // The system's pattern is the constraints', the same at every iteration: its ordering
+        // and symbolic factorisation are computed once.
+        let mut pattern = None;
         for _ in 0..options.iterations {
             summary.iterations += 1;
             let (diagonal, off, gradient) = self.normal_equations(knee);
             let mut improved = false;
             // Levenberg–Marquardt: damp until a step lowers the cost (a few tries at most).
             for _ in 0..8 {
-                let Some(step) = solve(&diagonal, &off, &gradient, lambda) else {
+                let Some(step) = solve(&diagonal, &off, &gradient, lambda, &mut pattern) else {
                     lambda *= 10.0;
                     continue;
                 };
@@ -327,11 +331,13 @@ fn huber(s2: f64, knee: f64, robust: bool) -> f64 {
 }
 
 /// Solves (H + λ·(diag H + ε)) δ = g by sparse Cholesky; `None` when the factorisation fails.
+/// `pattern` is the symbolic factorisation of the system's pattern, made on the first call.
 fn solve(
     diagonal: &[Matrix3<f64>],
     off: &BTreeMap<(usize, usize), Matrix3<f64>>,
     gradient: &[Vector3<f64>],
     lambda: f64,
+    pattern: &mut Option<SymbolicLlt<usize>>,
 ) -> Option<nalgebra::DVector<f64>> {
     let n = 3 * diagonal.len();
     let mut triplets = Vec::with_capacity(6 * diagonal.len() + 9 * off.len());
@@ -356,7 +362,13 @@ fn solve(
         }
     }
     let matrix = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &triplets).ok()?;
-    let llt = matrix.sp_cholesky(faer::Side::Lower).ok()?;
+    let symbolic = match pattern {
+        Some(symbolic) => symbolic.clone(),
+        None => pattern
+            .insert(SymbolicLlt::try_new(matrix.symbolic(), faer::Side::Lower).ok()?)
+            .clone(),
+    };
+    let llt = Llt::try_new_with_symbolic(symbolic, matrix.as_ref(), faer::Side::Lower).ok()?;
     let mut rhs = faer::Mat::<f64>::from_fn(n, 1, |i, _| gradient[i / 3][i % 3]);
     faer::linalg::solvers::SolveCore::solve_in_place_with_conj(&llt, faer::Conj::No, rhs.as_mut());
     let step = nalgebra::DVector::from_fn(n, |i, _| rhs[(i, 0)]);
