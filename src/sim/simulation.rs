@@ -50,10 +50,10 @@ const CONTACT_MARGIN: f64 = 0.05;
 const CLEARANCE_CROWD: usize = 64;
 
 /// Scans due at once from which they are spread over the cores. The pool's threads are started
-/// once, but a sleeping one can take longer to wake than a scan takes: with two scans due, the
-/// calling thread's one scan did not cover the wait often enough (two robots of Stage's
-/// `simple.world` ran 0.78-1.27 times as fast so, depending on the hour), with three its two did
-/// (three robots 1.09-1.22 times).
+/// once, but a sleeping one can take longer to wake than a scan takes. Handed over, two robots of
+/// Stage's `simple.world` ran 0.78-1.27 times as fast as on one thread, depending on the hour
+/// (the calling thread's one scan often did not cover the wait); three robots ran 1.09-1.22
+/// times as fast (its two scans did).
 const PARALLEL_SCANS: usize = 3;
 
 /// A running simulation.
