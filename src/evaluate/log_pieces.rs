@@ -130,15 +130,20 @@ pub fn fit_poses(from: &[Pose2], to: &[Pose2], heading_scale_m: f64) -> Option<(
     let rotation = nalgebra::Rotation2::new(theta);
     let t = mt - rotation * mf;
     let fitted = pose(t.x, t.y, theta);
-    let sq: f64 = from
-        .iter()
-        .zip(to)
-        .map(|(f, t)| {
-            (fitted * Point2::from(f.translation.vector) - Point2::from(t.translation.vector))
-                .norm_squared()
-        })
-        .sum();
-    Some((fitted, (sq / n).sqrt()))
+    Some((fitted, placed_rms(&fitted, from.iter().zip(to))))
+}
+
+/// RMS distance (m) between the positions of each pair's first pose, placed by `placement`, and
+/// of its second.
+fn placed_rms<'a>(placement: &Pose2, pairs: impl Iterator<Item = (&'a Pose2, &'a Pose2)>) -> f64 {
+    let (sum, n) = pairs.fold((0.0, 0usize), |(sum, n), (f, t)| {
+        let placed = placement * Point2::from(f.translation.vector);
+        (
+            sum + (placed - Point2::from(t.translation.vector)).norm_squared(),
+            n + 1,
+        )
+    });
+    (sum / n.max(1) as f64).sqrt()
 }
 
 /// How much a reference's headings weigh in a frame fit (a radian as this many metres), by where
@@ -163,6 +168,15 @@ impl ReferenceHeadings {
     }
 }
 
+/// The scans a frame fit over `subset` of `n` scans uses: the subset, or all of them when it
+/// is `None` or holds too few to fit on.
+fn fitted_scans(subset: Option<&[usize]>, n: usize) -> Vec<usize> {
+    match subset {
+        Some(s) if s.len() >= 5 => s.to_vec(),
+        _ => (0..n).collect(),
+    }
+}
+
 /// The frame fit of `estimate` (map frame) to `reference` (log frame) over the scans `subset`
 /// (all of them when `None`).
 pub(crate) fn fit_frame(
@@ -171,14 +185,7 @@ pub(crate) fn fit_frame(
     headings: ReferenceHeadings,
     subset: Option<&[usize]>,
 ) -> (Pose2, f64) {
-    let all: Vec<usize>;
-    let picked = match subset {
-        Some(s) if s.len() >= 5 => s,
-        _ => {
-            all = (0..estimate.len()).collect();
-            &all
-        }
-    };
+    let picked = fitted_scans(subset, estimate.len());
     let from: Vec<Pose2> = picked.iter().map(|&i| estimate[i]).collect();
     let to: Vec<Pose2> = picked.iter().map(|&i| reference[i]).collect();
     fit_poses(&from, &to, headings.scale_m()).unwrap_or((Pose2::identity(), 0.0))
@@ -308,7 +315,7 @@ pub struct RealCase {
     /// A piece's SLAM broke near the shared area: not the merger's case.
     pub broken: bool,
     /// What the corrected poses can say of any transform between the two maps; `None` where
-    /// they are not at hand (different buildings, saved cases).
+    /// they are not at hand (different buildings, saved cases, whose pieces keep no trajectory).
     pub reference: Option<ReferenceCheck>,
 }
 
@@ -326,17 +333,12 @@ impl ReferenceCheck {
     /// RMS distance (m) between B's SLAM positions near A, placed in the log's frame through
     /// `b_in_a`, and their corrected positions.
     pub fn residual_m(&self, pb: &PieceMap, b_in_a: &Pose2) -> f64 {
-        let placed = self.a_in_log * b_in_a;
-        let sum: f64 = self
-            .b_near
-            .iter()
-            .map(|&i| {
-                ((placed * pb.trajectory[i]).translation.vector
-                    - pb.reference[i].translation.vector)
-                    .norm_squared()
-            })
-            .sum();
-        (sum / self.b_near.len().max(1) as f64).sqrt()
+        placed_rms(
+            &(self.a_in_log * b_in_a),
+            self.b_near
+                .iter()
+                .map(|&i| (&pb.trajectory[i], &pb.reference[i])),
+        )
     }
 }
 
@@ -434,12 +436,7 @@ pub fn same_building_cases(
                     || rb > BROKEN_LOCAL_RESIDUAL_M.max(2.0 * res),
                 reference: Some(ReferenceCheck {
                     a_in_log: fa,
-                    // As the fit: all of B's scans when too few lie near A.
-                    b_near: if near_b.len() >= 5 {
-                        near_b
-                    } else {
-                        (0..pb.trajectory.len()).collect()
-                    },
+                    b_near: fitted_scans(Some(&near_b), pb.trajectory.len()),
                 }),
             });
         }
@@ -587,7 +584,6 @@ pub fn run_case(case: &RealCase, pieces: &[PieceMap], options: &AlignOptions) ->
             .as_ref()
             .zip(case.truth)
             .zip(alignment.transform())
-            .filter(|_| !pb.trajectory.is_empty())
             .map(|((check, truth), found)| ReferenceResiduals {
                 truth: check.residual_m(pb, &truth),
                 merge: check.residual_m(pb, &found),
