@@ -157,6 +157,14 @@ impl Hypothesis {
         let rigid = self.rigid_valid;
         let (mine_valid, mine) = self.judged(rigid);
         let (theirs_valid, theirs) = other.judged(rigid);
+        // Likewise a pose whose walls pass as a whole stands over one that passes only once its
+        // disputed tiles are set aside; a regional score leaves those tiles out, so it is no
+        // like for the other's either. On the real-map benchmark the whole pose lay nearer the
+        // corrected poses each time they differed (fhw, seeds 1, 2 and 5: 0.19 m RMS against
+        // 0.41 m, 0.24 against 0.38, 0.19 against 0.36), the regional one having the better fit.
+        if mine_valid && theirs_valid && self.regional != other.regional {
+            return !self.regional;
+        }
         if mine_valid && mine >= SCORE_DOMINANCE * theirs && mine > theirs {
             return true;
         }
@@ -1242,6 +1250,66 @@ mod tests {
         // A refused pose wins nothing by its score; two without walls compare by fit.
         assert!(!at(157.0, 0.23, false).supersedes(&at(39.0, 0.32, true)));
         assert!(at(0.0, 0.2, false).supersedes(&at(0.0, 0.1, false)));
+    }
+
+    #[test]
+    fn within_a_basin_a_pose_whose_walls_pass_whole_stands_over_one_that_passes_by_region() {
+        // Figures of the real-map benchmark's seed 1, fhw pieces 1 and 3: the polish moved the
+        // right pose (0.6 m contradicting) 0.6° to one that passes only once its disputed tiles
+        // (23.8 m contradicting) are set aside, for a fit better by a thousandth.
+        let whole = Hypothesis {
+            transform: Pose2::identity(),
+            x: 0.0,
+            y: 0.0,
+            theta: 0.0,
+            acceptance: 0.980,
+            overlap_cells: 23531,
+            overlap_m2: 235.3,
+            wall_match: 0.998,
+            matched_wall_m: 184.3,
+            contradicting_wall_m: 0.6,
+            constraint_m: 60.5,
+            score: 178.3,
+            valid: true,
+            rigid_score: 0.0,
+            rigid_valid: false,
+            disputed_share: 0.013,
+            regional: false,
+            fit: 0.2955,
+            search_fit: 0.0,
+        };
+        let by_region = Hypothesis {
+            acceptance: 0.967,
+            wall_match: 0.928,
+            matched_wall_m: 153.2,
+            contradicting_wall_m: 23.8,
+            score: 148.3,
+            disputed_share: 0.102,
+            regional: true,
+            fit: 0.2959,
+            ..whole
+        };
+        assert!(whole.supersedes(&by_region));
+        assert!(!by_region.supersedes(&whole));
+        // A regional score twice the whole one does not change that, nor does a better fit.
+        let twice = Hypothesis {
+            score: 2.5 * whole.score,
+            fit: 0.33,
+            ..by_region
+        };
+        assert!(whole.supersedes(&twice));
+        // A refused pose gains nothing from being whole.
+        let refused = Hypothesis {
+            valid: false,
+            ..whole
+        };
+        assert!(by_region.supersedes(&refused));
+        // Both regional: the fit decides, as between any two alike.
+        let regional_better_fit = Hypothesis {
+            fit: 0.31,
+            ..by_region
+        };
+        assert!(regional_better_fit.supersedes(&by_region));
     }
 
     #[test]
