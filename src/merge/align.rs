@@ -139,12 +139,14 @@ pub struct Hypothesis {
 
 impl Hypothesis {
     /// Whether this refinement of a basin should stand for it instead of `other` (two starts
-    /// refined into one basin, or a polish of `other`). Within a basin the verification figures
-    /// cannot tell a degree apart and the fit on the finest field can, so the fit decides, unless
-    /// the verification scores differ by [`SCORE_DOMINANCE`] or more: a drifted real map can
-    /// hold its best fit a degree off the pose where its walls agree (fhw, pieces 0 and 3 of the
-    /// real-map benchmark's seed 8: fit 0.321 and 39 m of net wall against fit 0.233 and 157 m,
-    /// the second within 0.03° of the truth refined on the walls).
+    /// refined into one basin, or a polish of `other`). A pose that passes on stricter terms
+    /// stands first: rigidly over only under the drift tolerance, then as a whole over only by
+    /// region. Past that, within a basin the verification figures cannot tell a degree apart and
+    /// the fit on the finest field can, so the fit decides, unless the verification scores
+    /// differ by [`SCORE_DOMINANCE`] or more: a drifted real map can hold its best fit a degree
+    /// off the pose where its walls agree (fhw, pieces 0 and 3 of the real-map benchmark's seed
+    /// 8: fit 0.321 and 39 m of net wall against fit 0.233 and 157 m, the second within 0.03° of
+    /// the truth refined on the walls).
     pub fn supersedes(&self, other: &Hypothesis) -> bool {
         // Scores are compared like with like. A rigid score counts cells that agree exactly; a
         // tolerant one also counts walls that agree after a shift. So the tolerant score is the
