@@ -6,6 +6,7 @@
 #
 #   benches/slam_logs.sh [SEEDS] [LOG_DIR]    # default seeds 3 4 5, ../shared/data/laser
 #   MRMAP=path/to/mrmap benches/slam_logs.sh  # another build (a baseline)
+#   NOISE=0.05,0.01,0.05,0.01 benches/slam_logs.sh  # another odometry noise (this one: the default)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seeds=${1:-"3 4 5"}
@@ -15,7 +16,7 @@ if [ -z "$bin" ]; then
   cargo build --release --quiet --bin mrmap
   bin=target/release/mrmap
 fi
-noise=0.0125,0.0025,0.0125,0.0025
+noise=${NOISE:-0.0125,0.0025,0.0125,0.0025}
 if [ -n "${KEEP:-}" ]; then
   work=$KEEP; mkdir -p "$work"
 else

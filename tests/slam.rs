@@ -101,6 +101,41 @@ fn intel_log_with_perturbed_odometry_beats_gmappings_relative_error() {
 }
 
 #[test]
+fn at_the_default_odometry_noise_intel_keeps_its_turns() {
+    let Some(log) = intel() else {
+        eprintln!("shared data missing: skipped");
+        return;
+    };
+    let env = TestEnv::new();
+    // The default noise: turns on the spot come out 20–60° wrong, and a turn the odometry
+    // under-reports must still be found (before the wide search's prior was widened, all four
+    // seeds ended 10–22 m off after the rigid fit; seed 6 still breaks).
+    let noise = OdometryNoise {
+        alpha1: 0.05,
+        alpha2: 0.01,
+        alpha3: 0.05,
+        alpha4: 0.01,
+    };
+    let aligned: Vec<f64> = (5..=8)
+        .map(|seed| {
+            let opts = ReplayOptions {
+                out: env.path().join(format!("default-{seed}")),
+                robot: None,
+                odom_noise: Some(noise),
+                seed,
+                slam: SlamOptions::for_logs(),
+                max_range: None,
+                limits: Default::default(),
+                bag: Default::default(),
+            };
+            replay(&log, &opts).unwrap().ate_aligned.unwrap().rmse_m
+        })
+        .collect();
+    let good = aligned.iter().filter(|&&ate| ate <= 0.5).count();
+    assert!(good >= 3, "aligned ATE of seeds 5-8: {aligned:?}");
+}
+
+#[test]
 fn loop_closure_bounds_the_drift_on_intel_where_the_front_end_alone_breaks() {
     let Some(log) = intel() else {
         eprintln!("shared data missing: skipped");

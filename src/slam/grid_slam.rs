@@ -215,6 +215,9 @@ pub struct WideSearch {
     pub angular_window: f64,
     /// How much better its match must score than the first one's.
     pub margin: f64,
+    /// Its motion prior's rotation σ at least (rad): the odometry's widths, which were too narrow
+    /// if this search runs at all, widened to this.
+    pub prior_sigma_rad: f64,
 }
 
 impl Default for SlamOptions {
@@ -477,7 +480,16 @@ impl GridSlam {
                     self.options.search_points,
                     &mut self.search_points,
                 );
-                if let Some(m) = matcher.best_match(field, &self.search_points, &predicted, &prior)
+                // The odometry's own widths would bring back the error this search is for: a turn
+                // the odometry under-reports gets a narrow rotation prior, and at Intel's default
+                // noise the true pose (fit 0.86, 25° from the prediction, σ 10°) scored 0.05 under
+                // it, below a wrong pose's 0.32.
+                let wide_prior = MotionPrior {
+                    sigma_rad: prior.sigma_rad.max(wide.prior_sigma_rad),
+                    ..prior
+                };
+                if let Some(m) =
+                    matcher.best_match(field, &self.search_points, &predicted, &wide_prior)
                 {
                     let refined =
                         self.refiner
@@ -876,6 +888,7 @@ impl SlamOptions {
                 below: 0.55,
                 angular_window: std::f64::consts::PI,
                 margin: 0.1,
+                prior_sigma_rad: std::f64::consts::FRAC_PI_2,
             }),
             local_accept_score: f64::INFINITY,
             search_points: 90,
