@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The SLAM on every CARMEN log of a folder, each perturbed with a quarter of the default odometry
-# noise for several seeds (issue 17's campaign): one line per run with the ATE (unaligned, then
+# noise (or NOISE) for several seeds (issue 17's campaign): one line per run with the ATE (unaligned, then
 # after the rigid fit to the reference), the RPE over 1 m and the time per scan, then the medians
 # and the worst. KEEP=DIR keeps every run's outputs there.
 #

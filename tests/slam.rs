@@ -54,15 +54,16 @@ fn classroom_three_robots_track_their_poses_and_map_the_walls() {
     }
 }
 
-fn intel() -> Option<PathBuf> {
-    let p =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/laser/intel-corrected.log.gz");
+/// A shared CARMEN log (`intel`, `aces`, …), when the shared data is there.
+fn shared_log(name: &str) -> Option<PathBuf> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(format!("../shared/data/laser/{name}-corrected.log.gz"));
     p.exists().then_some(p)
 }
 
 #[test]
 fn intel_log_with_perturbed_odometry_beats_gmappings_relative_error() {
-    let Some(log) = intel() else {
+    let Some(log) = shared_log("intel") else {
         eprintln!("shared data missing: skipped");
         return;
     };
@@ -102,14 +103,15 @@ fn intel_log_with_perturbed_odometry_beats_gmappings_relative_error() {
 
 #[test]
 fn at_the_default_odometry_noise_intel_keeps_its_turns() {
-    let Some(log) = intel() else {
+    let Some(log) = shared_log("intel") else {
         eprintln!("shared data missing: skipped");
         return;
     };
     let env = TestEnv::new();
-    // The default noise: turns on the spot come out 20–60° wrong, and a turn the odometry
-    // under-reports must still be found (before the wide search's prior was widened, all four
-    // seeds ended 10–22 m off after the rigid fit; seed 6 still breaks).
+    // The default noise: turns on the spot come out 20–60° wrong and 1 m steps 0.6 m wrong, and
+    // what the odometry under-reports must still be found (before the wide search's prior was
+    // widened all four seeds ended 10–22 m off after the rigid fit; with its rotation alone
+    // widened, seed 6 ended 5.7 m off).
     let noise = OdometryNoise {
         alpha1: 0.05,
         alpha2: 0.01,
@@ -131,19 +133,22 @@ fn at_the_default_odometry_noise_intel_keeps_its_turns() {
             replay(&log, &opts).unwrap().ate_aligned.unwrap().rmse_m
         })
         .collect();
-    let good = aligned.iter().filter(|&&ate| ate <= 0.5).count();
-    assert!(good >= 3, "aligned ATE of seeds 5-8: {aligned:?}");
+    assert!(
+        aligned.iter().all(|&ate| ate <= 0.5),
+        "aligned ATE of seeds 5-8: {aligned:?}"
+    );
 }
 
 #[test]
-fn loop_closure_bounds_the_drift_on_intel_where_the_front_end_alone_breaks() {
-    let Some(log) = intel() else {
+fn loop_closure_bounds_the_drift_on_aces_where_the_front_end_alone_breaks() {
+    let Some(log) = shared_log("aces") else {
         eprintln!("shared data missing: skipped");
         return;
     };
     let env = TestEnv::new();
     // A quarter of the default odometry noise, on seeds where the front end alone loses itself
-    // in a long corridor (ATE 12.8 and 20 m) and mapping drifts by metres.
+    // in ACES's corridors (ATE 24.2 and 7.2 m). (On Intel it used to as well, until the wide
+    // search stopped taking the odometry's word for a turn it under-reports.)
     let noise = OdometryNoise {
         alpha1: 0.0125,
         alpha2: 0.0025,
@@ -151,7 +156,7 @@ fn loop_closure_bounds_the_drift_on_intel_where_the_front_end_alone_breaks() {
         alpha4: 0.0025,
     };
     let mut figures = Vec::new();
-    for seed in [3, 5] {
+    for seed in [4, 6] {
         let run = |slam: SlamOptions, name: &str| {
             let opts = ReplayOptions {
                 out: env.path().join(format!("{name}-{seed}")),
@@ -173,11 +178,14 @@ fn loop_closure_bounds_the_drift_on_intel_where_the_front_end_alone_breaks() {
             },
             "open",
         );
-        let (with, without) = (closing.ate.unwrap().rmse_m, open.ate.unwrap().rmse_m);
+        let (with, without) = (
+            closing.ate_aligned.unwrap().rmse_m,
+            open.ate_aligned.unwrap().rmse_m,
+        );
         let stats = closing.loop_closure.unwrap();
         assert!(
             with <= 0.25,
-            "seed {seed}: ATE {with:.3} m with loop closure ({stats:?})"
+            "seed {seed}: aligned ATE {with:.3} m with loop closure ({stats:?})"
         );
         assert!(stats.closures_accepted >= 50 && closing.closures.len() == stats.closures_accepted);
         assert!(open.loop_closure.is_none() && open.closures.is_empty());
@@ -188,9 +196,9 @@ fn loop_closure_bounds_the_drift_on_intel_where_the_front_end_alone_breaks() {
     let (with, without) = (mean(|p| p.0), mean(|p| p.1));
     assert!(
         with < without / 3.0,
-        "mean ATE {with:.3} m with, {without:.3} m without"
+        "mean aligned ATE {with:.3} m with, {without:.3} m without"
     );
-    let picture = image::open(env.path().join("closing-3/slam.png")).unwrap();
+    let picture = image::open(env.path().join("closing-4/slam.png")).unwrap();
     assert!(picture.width() > 300 && picture.height() > 300);
 }
 

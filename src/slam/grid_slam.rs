@@ -201,7 +201,8 @@ pub struct SlamOptions {
 }
 
 /// The front end's second chance: when the best match in the window scores under `below` (or
-/// nothing in it scores), the search runs again over ±`angular_window`, and its result is taken
+/// nothing in it scores), the search runs again over ±`angular_window` and ±`linear_window`, under
+/// a motion prior at least as wide as `prior_sigma_rad` and `prior_sigma_m`, and its result is taken
 /// when it scores `margin` more. A small move with a turn is where odometry errs by more than the
 /// window: the motion model splits it into two large turns about a short translation, each with
 /// its own error (on the shared logs at a quarter of the default noise, steps of 3–8 cm and 30°
@@ -215,9 +216,13 @@ pub struct WideSearch {
     pub angular_window: f64,
     /// How much better its match must score than the first one's.
     pub margin: f64,
+    /// Half-width of its translation window at least (m).
+    pub linear_window: f64,
     /// Its motion prior's rotation σ at least (rad): the odometry's widths, which were too narrow
     /// if this search runs at all, widened to this.
     pub prior_sigma_rad: f64,
+    /// Its motion prior's translation σ at least (m).
+    pub prior_sigma_m: f64,
 }
 
 impl Default for SlamOptions {
@@ -473,6 +478,11 @@ impl GridSlam {
             {
                 let matcher = CorrelativeMatcher::new(CorrelativeOptions {
                     angular_window: wide.angular_window,
+                    linear_window: self
+                        .options
+                        .correlative
+                        .linear_window
+                        .max(wide.linear_window),
                     ..self.options.correlative
                 });
                 fill_search_points(
@@ -483,10 +493,10 @@ impl GridSlam {
                 // The odometry's own widths would bring back the error this search is for: a turn
                 // the odometry under-reports gets a narrow rotation prior, and at Intel's default
                 // noise the true pose (fit 0.86, 25° from the prediction, σ 10°) scored 0.05 under
-                // it, below a wrong pose's 0.32.
+                // it, below a wrong pose's 0.32. A step it misjudges by 0.6 m fares the same.
                 let wide_prior = MotionPrior {
                     sigma_rad: prior.sigma_rad.max(wide.prior_sigma_rad),
-                    ..prior
+                    sigma_m: prior.sigma_m.max(wide.prior_sigma_m),
                 };
                 if let Some(m) =
                     matcher.best_match(field, &self.search_points, &predicted, &wide_prior)
@@ -888,7 +898,9 @@ impl SlamOptions {
                 below: 0.55,
                 angular_window: std::f64::consts::PI,
                 margin: 0.1,
+                linear_window: 1.0,
                 prior_sigma_rad: std::f64::consts::FRAC_PI_2,
+                prior_sigma_m: 1.0,
             }),
             local_accept_score: f64::INFINITY,
             search_points: 90,
