@@ -9,7 +9,7 @@ use mrmap::evaluate::log_pieces::{PieceMap, RealCase};
 use mrmap::replay::{ReplayOptions, ReplayReport, replay};
 use mrmap::run::{Report, RunOptions, run};
 use mrmap::scenario::{OdometryNoise, builtin};
-use mrmap::score::{AbsoluteError, RelativeError};
+use mrmap::score::{AbsoluteError, Consistency, ConsistencyOptions, RelativeError};
 use mrmap::slam::SlamOptions;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -969,6 +969,20 @@ fn print_slam(r: &ReplayReport, out: &Path) {
         );
     }
     line("odometry", &r.odometry_ate, &r.odometry_rpe_1m);
+    if let Some(c) = &r.consistency {
+        let figure = |c: &Consistency| {
+            format!(
+                "{:.3} of returns within {} m of another pass's, {:.1} cm mean",
+                c.revisited_share,
+                ConsistencyOptions::default().radius_m,
+                100.0 * c.mean_m
+            )
+        };
+        println!("passes     slam {}", figure(&c.slam));
+        if let Some(reference) = &c.reference {
+            println!("           reference {}", figure(reference));
+        }
+    }
     if let Some(lc) = &r.loop_closure {
         println!(
             "loop closure: {} submaps, {} closures found, {} kept, {} rejected; {} optimisations in {:.3} s, search {:.3} s",

@@ -17,11 +17,13 @@ use crate::pose::{pose, position};
 use crate::ros2::{Bag, BagTopics, OdometrySource, is_bag, read_scans};
 use crate::scenario::OdometryNoise;
 use crate::score::{
-    AbsoluteError, RelativeError, absolute_error, aligned_absolute_error, relative_error,
+    AbsoluteError, Consistency, ConsistencyOptions, RelativeError, absolute_error,
+    aligned_absolute_error, cross_pass_consistency, relative_error,
 };
 use crate::sim::odometry::{decompose_motion, sample_motion};
 use crate::slam::loop_closure::{BackEndStats, Closure};
 use crate::slam::{BeamLayout, GridSlam, SlamOptions};
+use nalgebra::Point2;
 use rand::SeedableRng;
 use serde::Serialize;
 use std::io::BufRead;
@@ -107,11 +109,49 @@ pub struct ReplayReport {
     pub odometry_ate: Option<AbsoluteError>,
     /// Its RPE over 1 m.
     pub odometry_rpe_1m: Option<RelativeError>,
+    /// How well the scans of different passes agree at the SLAM's poses, and at the log's
+    /// poses: no reference needed (absent when the log never comes back to a place).
+    pub consistency: Option<ConsistencyReport>,
     /// What the back end did (absent with `--no-loop-closure`).
     pub loop_closure: Option<BackEndStats>,
     /// The loop closures kept: the closing scan and the first scan of the submap it matched
     /// (indices into `trajectory.csv`).
     pub closures: Vec<Closure>,
+}
+
+/// `slam.json`'s `consistency`.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct ConsistencyReport {
+    /// At the SLAM's poses.
+    pub slam: Consistency,
+    /// At the reference's (the log's own poses, or a bag's ground truth).
+    pub reference: Option<Consistency>,
+}
+
+/// The returns of each scan that SLAM uses, in the robot's frame.
+fn scan_returns(rec: &Recording, slam: &SlamOptions) -> Vec<Vec<Point2<f64>>> {
+    let layout = &rec.layout;
+    rec.scans
+        .iter()
+        .map(|(_, _, ranges)| {
+            ranges
+                .iter()
+                .enumerate()
+                .filter(|&(_, &r)| {
+                    let r = r as f64;
+                    r.is_finite()
+                        && r >= slam.min_range
+                        && r < layout.max_range
+                        && r <= slam.max_usable_range
+                })
+                .map(|(i, &r)| {
+                    let bearing = layout.first_bearing + i as f64 * layout.increment;
+                    let (s, c) = bearing.sin_cos();
+                    layout.mount * Point2::new(c * r as f64, s * r as f64)
+                })
+                .collect()
+        })
+        .collect()
 }
 
 /// Reads a log of any format: a rosbag2 bag, an mrmap scan log or a CARMEN log.
@@ -339,6 +379,13 @@ pub fn replay(log: &Path, opts: &ReplayOptions) -> Result<ReplayReport> {
         rec.scans.iter().zip(&odometry).map(|(s, o)| (s.0, o)),
     )?;
     let estimate: Vec<Pose2> = slam.trajectory().iter().map(|p| p.pose).collect();
+    let returns = scan_returns(&rec, &opts.slam);
+    let passes = ConsistencyOptions::default();
+    let consistency =
+        cross_pass_consistency(&estimate, &returns, &passes).map(|slam| ConsistencyReport {
+            slam,
+            reference: cross_pass_consistency(&reference, &returns, &passes),
+        });
     let report = ReplayReport {
         log: log.display().to_string(),
         format: rec.format,
@@ -359,6 +406,7 @@ pub fn replay(log: &Path, opts: &ReplayOptions) -> Result<ReplayReport> {
         rpe_1m: relative_error(&estimate, &reference, 1.0),
         odometry_ate: absolute_error(&odometry, &reference),
         odometry_rpe_1m: relative_error(&odometry, &reference, 1.0),
+        consistency,
         loop_closure: slam.back_end_stats(),
         closures: slam.closures().to_vec(),
     };

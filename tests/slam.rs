@@ -97,6 +97,14 @@ fn intel_log_with_perturbed_odometry_beats_gmappings_relative_error() {
             odometry.mean_translation_m
         );
         assert!(rpe.mean_translation_m < odometry.mean_translation_m / 2.0);
+        // Intel's passes lie on each other, at the SLAM's poses as at the log's.
+        let passes = r.consistency.unwrap();
+        let reference = passes.reference.unwrap();
+        assert!(
+            passes.slam.revisited_share > 0.85 && passes.slam.mean_m < 0.04,
+            "seed {seed}: {passes:?}"
+        );
+        assert!(passes.slam.mean_m < 1.5 * reference.mean_m, "{passes:?}");
         assert!(opts.out.join("map.yaml").exists() && opts.out.join("slam.json").exists());
     }
 }

@@ -1,8 +1,11 @@
-//! Scoring against the ground truth: map metrics and trajectory metrics.
+//! Scoring against the ground truth: map metrics and trajectory metrics; and a trajectory's
+//! agreement with itself where no truth is known.
 
+pub mod consistency;
 pub mod metrics;
 pub mod trajectory;
 
+pub use consistency::{Consistency, ConsistencyOptions, cross_pass_consistency};
 pub use metrics::{MapScore, score_map};
 pub use trajectory::{
     AbsoluteError, RelativeError, absolute_error, aligned_absolute_error, relative_error,

@@ -1,0 +1,208 @@
+//! A trajectory judged by its own scans, with no reference: where the robot passed a place twice,
+//! the walls its two passes saw should lie on each other. Each return is compared with the nearest
+//! return of a scan taken at least `min_travel_apart_m` of travel earlier or later (another pass);
+//! a crisp map has them a centimetre or two apart, a bent or doubled one farther, or beyond the
+//! radius. The same scans at the reference's poses give the reference's own figure, which says how
+//! far an error against the reference can be trusted: the public "corrected" logs' poses are
+//! themselves a SLAM's output.
+
+use crate::pose::Pose2;
+use nalgebra::Point2;
+use serde::Serialize;
+use std::collections::HashMap;
+
+/// What counts as another pass and as agreeing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ConsistencyOptions {
+    /// Returns farther than this from the sensor are left out (m). Default 15 m.
+    pub max_range_m: f64,
+    /// Two scans are of different passes when this much travel lies between them (m). Default
+    /// 30 m, twice the range: two scans that see one point within the range lie within twice the
+    /// range of each other, so scans farther apart along the trajectory that see it came back.
+    pub min_travel_apart_m: f64,
+    /// A return with no other pass's return nearer than this (m) counts as seen once. Default
+    /// 0.25 m: a doubled wall or a 1 m step's odometry error lies beyond it.
+    pub radius_m: f64,
+}
+
+impl Default for ConsistencyOptions {
+    fn default() -> Self {
+        Self {
+            max_range_m: 15.0,
+            min_travel_apart_m: 30.0,
+            radius_m: 0.25,
+        }
+    }
+}
+
+/// How well the passes agree.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Consistency {
+    /// Returns compared.
+    pub returns: usize,
+    /// Share of them with another pass's return within the radius.
+    pub revisited_share: f64,
+    /// Mean distance to it, over those (m).
+    pub mean_m: f64,
+    /// Median distance to it, over those (m).
+    pub median_m: f64,
+}
+
+/// `scans[i]` are scan i's returns in the frame of `poses[i]` (`max_range_m` counts from its
+/// origin). `None` when no return has another
+/// pass's return within the radius (a log that never comes back).
+pub fn cross_pass_consistency(
+    poses: &[Pose2],
+    scans: &[Vec<Point2<f64>>],
+    options: &ConsistencyOptions,
+) -> Option<Consistency> {
+    assert_eq!(poses.len(), scans.len(), "one pose per scan");
+    let mut travel = Vec::with_capacity(poses.len());
+    let mut so_far = 0.0;
+    for (i, pose) in poses.iter().enumerate() {
+        if i > 0 {
+            so_far += (pose.translation.vector - poses[i - 1].translation.vector).norm();
+        }
+        travel.push(so_far);
+    }
+    let placed: Vec<(Point2<f64>, f64)> = poses
+        .iter()
+        .zip(scans)
+        .zip(&travel)
+        .flat_map(|((pose, points), &t)| {
+            points
+                .iter()
+                .filter(|p| p.coords.norm() <= options.max_range_m)
+                .map(move |p| (pose * p, t))
+        })
+        .collect();
+    let cell_of = |p: &Point2<f64>| {
+        (
+            (p.x / options.radius_m).floor() as i64,
+            (p.y / options.radius_m).floor() as i64,
+        )
+    };
+    let mut cells: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
+    for (i, (p, _)) in placed.iter().enumerate() {
+        cells.entry(cell_of(p)).or_default().push(i);
+    }
+    let mut nearest: Vec<f64> = placed
+        .iter()
+        .filter_map(|(p, t)| {
+            let (cx, cy) = cell_of(p);
+            let mut best = options.radius_m;
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    let Some(members) = cells.get(&(cx + dx, cy + dy)) else {
+                        continue;
+                    };
+                    for &j in members {
+                        let (q, u) = &placed[j];
+                        if (t - u).abs() >= options.min_travel_apart_m {
+                            best = best.min((p - q).norm());
+                        }
+                    }
+                }
+            }
+            (best < options.radius_m).then_some(best)
+        })
+        .collect();
+    if nearest.is_empty() {
+        return None;
+    }
+    nearest.sort_by(f64::total_cmp);
+    Some(Consistency {
+        returns: placed.len(),
+        revisited_share: nearest.len() as f64 / placed.len() as f64,
+        mean_m: nearest.iter().sum::<f64>() / nearest.len() as f64,
+        median_m: nearest[nearest.len() / 2],
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pose::pose;
+    use rand::{Rng, RngExt, SeedableRng};
+
+    /// The returns of a square room's walls (a 6 m square about the origin) seen from `at`, every
+    /// 2° all round, with range noise of 1 cm; in the frame of `at`.
+    fn room_scan(at: &Pose2, rng: &mut impl Rng) -> Vec<Point2<f64>> {
+        let half = 3.0;
+        let origin = at.translation.vector;
+        (0..180)
+            .map(|k| {
+                let bearing = at.rotation.angle() + (2.0 * k as f64).to_radians();
+                let (s, c) = bearing.sin_cos();
+                // The nearest of the four walls along the beam.
+                let range = [
+                    (c > 1e-9).then(|| (half - origin.x) / c),
+                    (c < -1e-9).then(|| (-half - origin.x) / c),
+                    (s > 1e-9).then(|| (half - origin.y) / s),
+                    (s < -1e-9).then(|| (-half - origin.y) / s),
+                ]
+                .into_iter()
+                .flatten()
+                .fold(f64::INFINITY, f64::min);
+                let range = range + rng.random_range(-0.01..0.01);
+                let world = Point2::new(origin.x + c * range, origin.y + s * range);
+                at.inverse() * world
+            })
+            .collect()
+    }
+
+    /// Two laps round a circle of 1.5 m radius in the room, 64 scans (9.4 m) a lap.
+    fn laps() -> Vec<Pose2> {
+        (0..2 * 64)
+            .map(|k| {
+                let a = (k % 64) as f64 / 64.0 * std::f64::consts::TAU;
+                pose(1.5 * a.cos(), 1.5 * a.sin(), a + 0.3 * (k as f64).sin())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_second_lap_that_lies_on_the_first_is_crisp_and_one_moved_by_a_decimetre_is_not() {
+        for seed in 0..5 {
+            let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+            let truth = laps();
+            let scans: Vec<_> = truth.iter().map(|p| room_scan(p, &mut rng)).collect();
+            // Laps of 9.4 m: another pass is a lap later.
+            let options = ConsistencyOptions {
+                min_travel_apart_m: 8.0,
+                ..ConsistencyOptions::default()
+            };
+            let right = cross_pass_consistency(&truth, &scans, &options).unwrap();
+            assert!(right.revisited_share > 0.9, "{right:?}");
+            assert!(right.mean_m < 0.02, "{right:?}");
+            // The second lap 0.1 m off along x and 1° turned, as a drift would leave it.
+            let shift = pose(0.1, 0.0, 1f64.to_radians());
+            let drifted: Vec<Pose2> = truth
+                .iter()
+                .enumerate()
+                .map(|(k, p)| if k >= 64 { shift * p } else { *p })
+                .collect();
+            let wrong = cross_pass_consistency(&drifted, &scans, &options).unwrap();
+            assert!(
+                wrong.mean_m > 2.0 * right.mean_m,
+                "{wrong:?} against {right:?}"
+            );
+            assert!(wrong.median_m > right.median_m);
+        }
+    }
+
+    #[test]
+    fn a_trajectory_that_never_comes_back_has_no_figure() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+        let poses: Vec<Pose2> = (0..20).map(|k| pose(0.1 * k as f64, 0.0, 0.0)).collect();
+        let scans: Vec<_> = poses.iter().map(|p| room_scan(p, &mut rng)).collect();
+        assert_eq!(
+            cross_pass_consistency(&poses, &scans, &ConsistencyOptions::default()),
+            None
+        );
+        assert_eq!(
+            cross_pass_consistency(&[], &[], &ConsistencyOptions::default()),
+            None
+        );
+    }
+}
