@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The SLAM on every CARMEN log of a folder, each perturbed with a quarter of the default odometry
 # noise (or NOISE) for several seeds (issue 17's campaign): one line per run with the ATE (unaligned, then
-# after the rigid fit to the reference), the RPE over 1 m and the time per scan, then the medians
+# after the rigid fit to the reference), the RPE over 1 m, the time per scan and how far apart the
+# passes' walls lie (slam.json's consistency, mean cm, at the SLAM's poses / the log's), then the medians
 # and the worst. KEEP=DIR keeps every run's outputs there.
 #
 #   benches/slam_logs.sh [SEEDS] [LOG_DIR]    # default seeds 3 4 5, ../shared/data/laser
@@ -41,7 +42,8 @@ printf '%s\n' "${jobs[@]}" | xargs -P "$(nproc)" -L 1 bash -c '
   aligned=$(awk "/^aligned /{print \$3}" "$out.txt")
   rpe=$(awk "/^slam /{print \$7}" "$out.txt")
   ms=$(awk "/ms per scan/{print \$(NF-8)}" "$out.txt")
-  echo "$name seed $1 ATE ${ate:-failed} aligned ${aligned:-failed} RPE ${rpe:-failed} ms/scan ${ms:-failed}"' | sort | tee "$work/all.txt"
+  passes=$(awk "/^passes/{s=\$(NF-2)} /^ +reference/{r=\$(NF-2)} END{if (s) print s \"/\" r}" "$out.txt")
+  echo "$name seed $1 ATE ${ate:-failed} aligned ${aligned:-failed} RPE ${rpe:-failed} ms/scan ${ms:-failed} passes-cm(slam/log) ${passes:--}"' | sort | tee "$work/all.txt"
 for column in 5:ATE 7:aligned-ATE 9:RPE-1m 11:ms-per-scan; do
   awk -v c="${column%%:*}" '{print $c}' "$work/all.txt" | sort -g | awk -v label="${column#*:}" '
     {a[NR]=$1} END {printf "runs %d, %s median %.3f, worst %.3f\n", NR, label, a[int((NR+1)/2)], a[NR]}'
