@@ -118,15 +118,16 @@ fn at_the_default_odometry_noise_intel_keeps_its_turns() {
     let env = TestEnv::new();
     // The default noise: turns on the spot come out 20–60° wrong and 1 m steps 0.6 m wrong, and
     // what the odometry under-reports must still be found (before the wide search's prior was
-    // widened all four seeds ended 10–22 m off after the rigid fit; with its rotation alone
-    // widened, seed 6 ended 5.7 m off).
+    // widened seeds 5–8 ended 10–22 m off after the rigid fit; with its rotation alone widened,
+    // seed 6 ended 5.7 m off; before a match at the window's edge called the wide search, seed 4
+    // ended 8.7 m off).
     let noise = OdometryNoise {
         alpha1: 0.05,
         alpha2: 0.01,
         alpha3: 0.05,
         alpha4: 0.01,
     };
-    let aligned: Vec<f64> = (5..=8)
+    let aligned: Vec<f64> = (3..=8)
         .map(|seed| {
             let opts = ReplayOptions {
                 out: env.path().join(format!("default-{seed}")),
@@ -143,7 +144,7 @@ fn at_the_default_odometry_noise_intel_keeps_its_turns() {
         .collect();
     assert!(
         aligned.iter().all(|&ate| ate <= 0.5),
-        "aligned ATE of seeds 5-8: {aligned:?}"
+        "aligned ATE of seeds 3-8: {aligned:?}"
     );
 }
 

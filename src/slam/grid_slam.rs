@@ -312,6 +312,9 @@ struct LocalMap {
     since_rebuild: usize,
 }
 
+/// A match this far out in its window (of the half-width) counts as at the window's edge.
+const EDGE_SHARE: f64 = 0.9;
+
 /// Metres one radian of turning counts for in a local map's travel.
 const LOCAL_TURN_WEIGHT_M: f64 = 0.5;
 
@@ -473,8 +476,19 @@ impl GridSlam {
                     (local, Some(local_score))
                 };
             }
+            // A match at the window's edge is no maximum of the pose space, only of the window:
+            // the truth may lie beyond it (Intel at the default noise: a turn misjudged by 59°
+            // found a wrong pose at −30° that fitted 0.6 and then slid 35° from the truth).
+            let window = &self.options.correlative;
+            let offset = estimate.translation.vector - predicted.translation.vector;
+            let at_edge = score.is_some()
+                && ((predicted.rotation.inverse() * estimate.rotation)
+                    .angle()
+                    .abs()
+                    >= EDGE_SHARE * window.angular_window
+                    || offset.x.abs().max(offset.y.abs()) >= EDGE_SHARE * window.linear_window);
             if let Some(wide) = &self.options.wide_search
-                && score.is_none_or(|s| s < wide.below)
+                && (score.is_none_or(|s| s < wide.below) || at_edge)
             {
                 let matcher = CorrelativeMatcher::new(CorrelativeOptions {
                     angular_window: wide.angular_window,
