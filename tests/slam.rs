@@ -61,6 +61,37 @@ fn shared_log(name: &str) -> Option<PathBuf> {
     p.exists().then_some(p)
 }
 
+/// The default odometry noise (α = 0.05, 0.01, 0.05, 0.01) times `share`.
+fn noise_of_default(share: f64) -> OdometryNoise {
+    OdometryNoise {
+        alpha1: 0.05 * share,
+        alpha2: 0.01 * share,
+        alpha3: 0.05 * share,
+        alpha4: 0.01 * share,
+    }
+}
+
+/// `log` replayed by SLAM with `slam`'s options, its poses perturbed by `noise` under `seed`.
+fn replay_perturbed(
+    log: &Path,
+    out: PathBuf,
+    noise: OdometryNoise,
+    seed: u64,
+    slam: SlamOptions,
+) -> mrmap::replay::ReplayReport {
+    let opts = ReplayOptions {
+        out,
+        robot: None,
+        odom_noise: Some(noise),
+        seed,
+        slam,
+        max_range: None,
+        limits: Default::default(),
+        bag: Default::default(),
+    };
+    replay(log, &opts).unwrap()
+}
+
 #[test]
 fn intel_log_with_perturbed_odometry_beats_gmappings_relative_error() {
     let Some(log) = shared_log("intel") else {
@@ -69,24 +100,10 @@ fn intel_log_with_perturbed_odometry_beats_gmappings_relative_error() {
     };
     let env = TestEnv::new();
     // Odometry noise of about 7° and 0.17 m per metre on this log (its scans are ~0.5 m apart).
-    let noise = OdometryNoise {
-        alpha1: 0.005,
-        alpha2: 0.001,
-        alpha3: 0.005,
-        alpha4: 0.001,
-    };
+    let noise = noise_of_default(0.1);
     for seed in [1, 2, 3] {
-        let opts = ReplayOptions {
-            out: env.path().join(format!("intel-{seed}")),
-            robot: None,
-            odom_noise: Some(noise),
-            seed,
-            slam: SlamOptions::for_logs(),
-            max_range: None,
-            limits: Default::default(),
-            bag: Default::default(),
-        };
-        let r = replay(&log, &opts).unwrap();
+        let out = env.path().join(format!("intel-{seed}"));
+        let r = replay_perturbed(&log, out.clone(), noise, seed, SlamOptions::for_logs());
         let rpe = r.rpe_1m.unwrap();
         let odometry = r.odometry_rpe_1m.unwrap();
         assert!(rpe.pairs > 300);
@@ -105,7 +122,7 @@ fn intel_log_with_perturbed_odometry_beats_gmappings_relative_error() {
             "seed {seed}: {passes:?}"
         );
         assert!(passes.slam.mean_m < 1.5 * reference.mean_m, "{passes:?}");
-        assert!(opts.out.join("map.yaml").exists() && opts.out.join("slam.json").exists());
+        assert!(out.join("map.yaml").exists() && out.join("slam.json").exists());
     }
 }
 
@@ -121,25 +138,12 @@ fn at_the_default_odometry_noise_intel_keeps_its_turns() {
     // widened seeds 5–8 ended 10–22 m off after the rigid fit; with its rotation alone widened,
     // seed 6 ended 5.7 m off; before a match at the window's edge called the wide search, seed 4
     // ended 8.7 m off).
-    let noise = OdometryNoise {
-        alpha1: 0.05,
-        alpha2: 0.01,
-        alpha3: 0.05,
-        alpha4: 0.01,
-    };
+    let noise = noise_of_default(1.0);
     let aligned: Vec<f64> = (3..=8)
         .map(|seed| {
-            let opts = ReplayOptions {
-                out: env.path().join(format!("default-{seed}")),
-                robot: None,
-                odom_noise: Some(noise),
-                seed,
-                slam: SlamOptions::for_logs(),
-                max_range: None,
-                limits: Default::default(),
-                bag: Default::default(),
-            };
-            replay(&log, &opts).unwrap().ate_aligned.unwrap().rmse_m
+            let out = env.path().join(format!("default-{seed}"));
+            let r = replay_perturbed(&log, out, noise, seed, SlamOptions::for_logs());
+            r.ate_aligned.unwrap().rmse_m
         })
         .collect();
     assert!(
@@ -158,26 +162,17 @@ fn loop_closure_bounds_the_drift_on_aces_where_the_front_end_alone_breaks() {
     // A quarter of the default odometry noise, on seeds where the front end alone loses itself
     // in ACES's corridors (ATE 24.2 and 7.2 m). (On Intel it used to as well, until the wide
     // search stopped taking the odometry's word for a turn it under-reports.)
-    let noise = OdometryNoise {
-        alpha1: 0.0125,
-        alpha2: 0.0025,
-        alpha3: 0.0125,
-        alpha4: 0.0025,
-    };
+    let noise = noise_of_default(0.25);
     let mut figures = Vec::new();
     for seed in [4, 6] {
         let run = |slam: SlamOptions, name: &str| {
-            let opts = ReplayOptions {
-                out: env.path().join(format!("{name}-{seed}")),
-                robot: None,
-                odom_noise: Some(noise),
+            replay_perturbed(
+                &log,
+                env.path().join(format!("{name}-{seed}")),
+                noise,
                 seed,
                 slam,
-                max_range: None,
-                limits: Default::default(),
-                bag: Default::default(),
-            };
-            replay(&log, &opts).unwrap()
+            )
         };
         let closing = run(SlamOptions::for_logs(), "closing");
         let open = run(
