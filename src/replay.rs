@@ -23,7 +23,7 @@ use crate::score::{
 use crate::sim::odometry::{decompose_motion, sample_motion};
 use crate::slam::loop_closure::{BackEndStats, Closure};
 use crate::slam::{BeamLayout, GridSlam, SlamOptions};
-use nalgebra::Point2;
+use nalgebra::{Point2, Vector2};
 use rand::SeedableRng;
 use serde::Serialize;
 use std::io::BufRead;
@@ -137,17 +137,10 @@ fn scan_returns(rec: &Recording, slam: &SlamOptions) -> Vec<Vec<Point2<f64>>> {
             ranges
                 .iter()
                 .enumerate()
-                .filter(|&(_, &r)| {
-                    let r = r as f64;
-                    r.is_finite()
-                        && r >= slam.min_range
-                        && r < layout.max_range
-                        && r <= slam.max_usable_range
-                })
+                .filter(|&(_, &r)| slam.uses_return(layout, r))
                 .map(|(i, &r)| {
-                    let bearing = layout.first_bearing + i as f64 * layout.increment;
-                    let (s, c) = bearing.sin_cos();
-                    layout.mount * Point2::new(c * r as f64, s * r as f64)
+                    let (s, c) = layout.bearing(i).sin_cos();
+                    Point2::from(layout.mount.translation.vector) + Vector2::new(c, s) * r as f64
                 })
                 .collect()
         })

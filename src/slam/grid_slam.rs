@@ -67,6 +67,11 @@ impl BeamLayout {
     pub fn origin_at(&self, at: &Pose2) -> Point2<f64> {
         at * Point2::from(self.mount.translation.vector)
     }
+
+    /// The bearing of beam `i` in the robot's frame (rad).
+    pub fn bearing(&self, i: usize) -> f64 {
+        self.mount.rotation.angle() + self.first_bearing + i as f64 * self.increment
+    }
 }
 
 /// How uncertain odometry is, as GMapping's motion model states it (`srr`, `srt`, `str`, `stt`):
@@ -476,19 +481,9 @@ impl GridSlam {
                     (local, Some(local_score))
                 };
             }
-            // A match at the window's edge is no maximum of the pose space, only of the window:
-            // the truth may lie beyond it (Intel at the default noise: a turn misjudged by 59°
-            // found a wrong pose at −30° that fitted 0.6 and then slid 35° from the truth).
-            let window = &self.options.correlative;
-            let offset = estimate.translation.vector - predicted.translation.vector;
-            let at_edge = score.is_some()
-                && ((predicted.rotation.inverse() * estimate.rotation)
-                    .angle()
-                    .abs()
-                    >= EDGE_SHARE * window.angular_window
-                    || offset.x.abs().max(offset.y.abs()) >= EDGE_SHARE * window.linear_window);
             if let Some(wide) = &self.options.wide_search
-                && (score.is_none_or(|s| s < wide.below) || at_edge)
+                && (score.is_none_or(|s| s < wide.below)
+                    || at_window_edge(&self.options.correlative, &predicted, &estimate))
             {
                 let matcher = CorrelativeMatcher::new(CorrelativeOptions {
                     angular_window: wide.angular_window,
@@ -669,19 +664,13 @@ impl GridSlam {
 
     fn beam_direction(&mut self, i: usize) -> (f64, f64) {
         if self.bearings.len() <= i {
-            let (first, inc) = (self.layout.first_bearing, self.layout.increment);
-            let turn = self.layout.mount.rotation.angle();
+            let layout = self.layout;
             self.bearings.extend((self.bearings.len()..=i).map(|k| {
-                let (s, c) = (turn + first + k as f64 * inc).sin_cos();
+                let (s, c) = layout.bearing(k).sin_cos();
                 (c, s)
             }));
         }
         self.bearings[i]
-    }
-
-    fn is_return(&self, r: f32) -> bool {
-        let r = r as f64;
-        r.is_finite() && r >= self.options.min_range && r < self.layout.max_range
     }
 
     fn collect_points(&mut self, ranges: &[f32], ignore: Option<&[bool]>) {
@@ -690,7 +679,7 @@ impl GridSlam {
             if ignore.is_some_and(|m| m.get(i).copied().unwrap_or(false)) {
                 continue;
             }
-            if self.is_return(r) && (r as f64) <= self.options.max_usable_range {
+            if self.options.uses_return(&self.layout, r) {
                 let (c, s) = self.beam_direction(i);
                 let o = self.layout.mount.translation.vector;
                 self.points
@@ -706,8 +695,7 @@ impl GridSlam {
             if ignore.is_some_and(|m| m.get(i).copied().unwrap_or(false)) {
                 continue;
             }
-            let (hit, length) = if self.is_return(r) && (r as f64) <= self.options.max_usable_range
-            {
+            let (hit, length) = if self.options.uses_return(&self.layout, r) {
                 (true, r as f64)
             } else if r.is_nan() || (r as f64) < self.options.min_range {
                 continue;
@@ -824,6 +812,19 @@ impl LocalMap {
     }
 }
 
+/// Whether `found` lies at the edge of the search window about `predicted`. A match there is no
+/// maximum of the pose space, only of the window: the truth may lie beyond it (Intel at the default
+/// noise: a turn misjudged by 59° found a wrong pose at −30° that fitted 0.6 and then slid 35°
+/// from the truth).
+fn at_window_edge(window: &CorrelativeOptions, predicted: &Pose2, found: &Pose2) -> bool {
+    let offset = found.translation.vector - predicted.translation.vector;
+    (predicted.rotation.inverse() * found.rotation)
+        .angle()
+        .abs()
+        >= EDGE_SHARE * window.angular_window
+        || offset.x.abs().max(offset.y.abs()) >= EDGE_SHARE * window.linear_window
+}
+
 /// The search's cost grows with the points; an even subset keeps the scan's shape, and the
 /// refinement uses them all.
 fn fill_search_points(points: &[Point2<f64>], at_most: usize, search: &mut Vec<Point2<f64>>) {
@@ -925,6 +926,13 @@ impl SlamOptions {
             },
             ..defaults
         }
+    }
+
+    /// Whether `r` is a return the SLAM matches and maps as a wall (any other reading at most
+    /// clears space).
+    pub fn uses_return(&self, layout: &BeamLayout, r: f32) -> bool {
+        let r = r as f64;
+        r.is_finite() && r >= self.min_range && r < layout.max_range && r <= self.max_usable_range
     }
 
     /// These options told what the robot's odometry is declared to be: odometry declared free of
