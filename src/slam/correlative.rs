@@ -7,7 +7,6 @@
 
 use super::field::LikelihoodField;
 use super::shifted_sum::Cells;
-use crate::numeric::floor_i32;
 use crate::pose::{Pose2, pose, xy_theta};
 use nalgebra::Point2;
 
@@ -164,14 +163,12 @@ impl CorrelativeMatcher {
         let scans: Vec<Cells> = (-turns..=turns)
             .map(|k| {
                 let (s, c) = (pth + k as f64 * step).sin_cos();
-                points
-                    .iter()
-                    .map(|p| {
-                        let w = Point2::new(px + c * p.x - s * p.y, py + s * p.x + c * p.y);
-                        let (u, v) = geometry.to_cell_coords(&w);
-                        (floor_i32(u), floor_i32(v))
-                    })
-                    .collect()
+                Cells::of_points(points, |p| {
+                    geometry.to_cell_coords(&Point2::new(
+                        px + c * p.x - s * p.y,
+                        py + s * p.x + c * p.y,
+                    ))
+                })
             })
             .collect();
         let n = points.len() as f32;

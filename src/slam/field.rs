@@ -101,7 +101,9 @@ impl LikelihoodField {
     /// The field of every occupied cell of `map`.
     pub fn of_map(map: &OccupancyGrid, sigma_cells: f64, depth: usize) -> Self {
         let mut field = Self::new(*map.geometry(), sigma_cells, depth);
-        field.rebuild(map);
+        // A new field is empty already: a growing map's fields are made anew at every growth,
+        // and clearing them once more cost as much as stamping them.
+        field.stamp_all(map);
         field
     }
 
@@ -136,6 +138,14 @@ impl LikelihoodField {
         };
         self.levels[0].values.fill(0.0);
         self.stamped.fill(false);
+        self.stamp_all(map);
+        if frozen {
+            self.freeze();
+        }
+    }
+
+    /// Stamps every occupied cell of `map` into an empty field and pools the pyramid.
+    fn stamp_all(&mut self, map: &OccupancyGrid) {
         let (w, h) = (self.geometry.width() as i32, self.geometry.height() as i32);
         let base = &mut self.levels[0].values;
         for i in 0..map.geometry().len() {
@@ -167,9 +177,6 @@ impl LikelihoodField {
             }
         }
         self.pool_levels();
-        if frozen {
-            self.freeze();
-        }
     }
 
     /// Brings in the cells of `map` at `indices` that are occupied and not yet stamped.

@@ -8,6 +8,9 @@
 //! fifth. So they give the same bits, a search does not depend on the processor it runs on, and
 //! the sums are those of the scalar loop this replaced (maps and trajectories unchanged).
 
+use crate::numeric::floor_i32;
+use nalgebra::Point2;
+
 /// Cells as two columns (column and row indices), the layout eight-wide loads want.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Cells {
@@ -43,6 +46,41 @@ impl Cells {
     /// The cells as (column, row) pairs.
     pub fn iter(&self) -> impl Iterator<Item = (i32, i32)> + '_ {
         self.cols.iter().copied().zip(self.rows.iter().copied())
+    }
+
+    /// The cells holding `points`: `to_cell` gives a point's continuous cell coordinates, floored
+    /// here. The same cells as collecting `floor_i32` of each, written in place so that the loop
+    /// vectorises (a search places its points once per rotation: a tenth of a building log's time
+    /// went into doing it a point at a time). On AVX2 the same operations run four lanes wide, so
+    /// every cell is the same bits.
+    pub fn of_points<F>(points: &[Point2<f64>], to_cell: F) -> Self
+    where
+        F: Fn(&Point2<f64>) -> (f64, f64),
+    {
+        let mut cells = Self {
+            cols: vec![0; points.len()],
+            rows: vec![0; points.len()],
+        };
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2.
+            unsafe { avx2::floor_into(points, &to_cell, &mut cells.cols, &mut cells.rows) };
+            return cells;
+        }
+        floor_into(points, &to_cell, &mut cells.cols, &mut cells.rows);
+        cells
+    }
+}
+
+/// `floor_i32` of each point's cell coordinates, into `cols` and `rows` (as long as `points`).
+#[inline(always)]
+fn floor_into<F>(points: &[Point2<f64>], to_cell: &F, cols: &mut [i32], rows: &mut [i32])
+where
+    F: Fn(&Point2<f64>) -> (f64, f64),
+{
+    for ((p, col), row) in points.iter().zip(cols.iter_mut()).zip(rows.iter_mut()) {
+        let (u, v) = to_cell(p);
+        (*col, *row) = (floor_i32(u), floor_i32(v));
     }
 }
 
@@ -140,7 +178,24 @@ pub fn bound_sum_portable(grid: Grid<i16>, cells: &Cells, dx: i32, dy: i32) -> i
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::{Cells, Grid, finish};
+    use nalgebra::Point2;
     use std::arch::x86_64::*;
+
+    /// [`super::floor_into`] compiled for AVX2.
+    ///
+    /// # Safety
+    /// The processor must support AVX2.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn floor_into<F>(
+        points: &[Point2<f64>],
+        to_cell: &F,
+        cols: &mut [i32],
+        rows: &mut [i32],
+    ) where
+        F: Fn(&Point2<f64>) -> (f64, f64),
+    {
+        super::floor_into(points, to_cell, cols, rows);
+    }
 
     /// Whether [`shifted_sum`] can run: AVX2 here, and every index of the grid an i32.
     pub(super) fn usable(width: usize, height: usize) -> bool {
@@ -277,6 +332,44 @@ mod tests {
             .map(|_| (rng.random_range(-20..80), rng.random_range(-20..80)))
             .collect();
         (cells, rng.random_range(-40..40), rng.random_range(-40..40))
+    }
+
+    #[test]
+    fn points_placed_in_place_land_in_the_cells_floored_one_at_a_time() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        for case in 0..200 {
+            let n = rng.random_range(0..150);
+            // Whole and half cells among the rest: where a floor can go wrong.
+            let points: Vec<Point2<f64>> = (0..n)
+                .map(|i| {
+                    let (x, y): (f64, f64) =
+                        (rng.random_range(-30.0..30.0), rng.random_range(-30.0..30.0));
+                    match i % 3 {
+                        0 => Point2::new(x, y),
+                        1 => Point2::new(x.round(), y.round()),
+                        _ => Point2::new((2.0 * x).round() / 2.0, -0.0),
+                    }
+                })
+                .collect();
+            let (s, c) = rng.random_range(-3.2f64..3.2).sin_cos();
+            let res = [0.05, 0.04, 0.1][case % 3];
+            let to_cell = |p: &Point2<f64>| ((c * p.x - s * p.y) / res, (s * p.x + c * p.y) / res);
+            let expected: Cells = points
+                .iter()
+                .map(|p| {
+                    let (u, v) = to_cell(p);
+                    (floor_i32(u), floor_i32(v))
+                })
+                .collect();
+            let placed = Cells::of_points(&points, to_cell);
+            assert_eq!(placed, expected, "case {case}");
+            let mut portable = Cells {
+                cols: vec![0; n],
+                rows: vec![0; n],
+            };
+            floor_into(&points, &to_cell, &mut portable.cols, &mut portable.rows);
+            assert_eq!(portable, expected, "case {case}");
+        }
     }
 
     #[test]
