@@ -985,11 +985,13 @@ fn print_slam(r: &ReplayReport, out: &Path) {
     }
     if let Some(lc) = &r.loop_closure {
         println!(
-            "loop closure: {} submaps, {} closures found, {} kept, {} rejected; {} optimisations in {:.3} s, search {:.3} s",
+            "loop closure: {} submaps, {} closures found, {} kept, {} rejected, {} held for agreement ({} confirmed); {} optimisations in {:.3} s, search {:.3} s",
             lc.submaps,
             lc.closures_found,
             lc.closures_accepted,
             lc.closures_rejected,
+            lc.closures_held,
+            lc.closures_confirmed,
             lc.optimizations,
             lc.optimizer_seconds,
             lc.search_seconds

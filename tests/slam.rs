@@ -54,6 +54,39 @@ fn classroom_three_robots_track_their_poses_and_map_the_walls() {
     }
 }
 
+/// Loop closure in the simulator among classroom-two's rows of desks, whose submaps alias a desk
+/// away: a closure that asks the graph for a large correction waits for another submap's to agree.
+/// Before, robot_0 took such an alias (0.56 m off) into its graph and ended 0.20 m off the truth
+/// with a map F1 of 0.68 (seeds 1, 2 and 4).
+#[test]
+fn loop_closure_among_the_classrooms_desks_keeps_the_aliases_out() {
+    let env = TestEnv::new();
+    for seed in [1, 2, 4] {
+        let mut scenario = builtin::builtin("classroom-two").unwrap().unwrap();
+        for robot in &mut scenario.robots {
+            robot.slam.loop_closure = true;
+        }
+        let opts = RunOptions {
+            out: env.path().join(format!("run-{seed}")),
+            seed: Some(seed),
+            duration: None,
+            progress: false,
+            bag: None,
+            ros2: None,
+        };
+        let report = run(scenario, &opts).unwrap();
+        for r in &report.robots {
+            let ate = r.slam.ate.unwrap().rmse_m;
+            let f1 = r.map.occupied_tol1.f1;
+            assert!(
+                ate <= 0.06 && f1 >= 0.9,
+                "seed {seed} {}: ATE {ate:.3} m, occupied F1 (1 cell) {f1:.3}",
+                r.name
+            );
+        }
+    }
+}
+
 /// A shared CARMEN log (`intel`, `aces`, …), when the shared data is there.
 fn shared_log(name: &str) -> Option<PathBuf> {
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -196,8 +196,11 @@ pub struct SlamSpec {
     /// lines (real logs want 1.5, the default of `mrmap slam`).
     pub field_sigma_cells: f64,
     /// Close loops (a pose graph over the scans, closures against submaps, the published map
-    /// rebuilt from the optimised poses), as `mrmap slam` does unless `--no-loop-closure`. Default
-    /// false: on classroom-two it costs robot_0's map F1 (0.97 → 0.80).
+    /// rebuilt from the optimised poses), as `mrmap slam` does unless `--no-loop-closure`; a
+    /// closure far from the estimate waits for another submap's to agree
+    /// (`LoopClosureOptions::for_simulator`). Default false: the front end alone, matching the
+    /// whole map, still maps a room best (classroom-two, seeds 1–6: robot_0's ATE 0.021–0.031 m
+    /// against 0.030–0.045 m with loop closure, the global F1 0.88–0.96 against 0.85–0.92).
     pub loop_closure: bool,
 }
 

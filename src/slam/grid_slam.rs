@@ -969,7 +969,7 @@ impl SlamOptions {
                 ..defaults.correlative
             },
             field_sigma_cells: spec.field_sigma_cells,
-            loop_closure: spec.loop_closure.then(LoopClosureOptions::default),
+            loop_closure: spec.loop_closure.then(LoopClosureOptions::for_simulator),
             ..defaults
         }
     }

@@ -63,6 +63,15 @@ pub struct LoopClosureOptions {
     /// After an optimisation, closures still farther than this from satisfied (σ) are dropped.
     /// Default 6.
     pub reject_sigmas: f64,
+    /// A closure farther than this from the graph's estimate (σ) enters the graph only once a
+    /// closure to another submap agrees with it ([`Agreement`]). Default ∞: every closure enters
+    /// (on the logs, whose front end does drift, the corrections a return asks for come as runs of
+    /// closures to one submap, and waiting for a second submap left Acapulco's loops open: seed 5
+    /// at a quarter of the noise held 32 closures, confirmed 4, and ended 0.60 m off after the
+    /// rigid fit instead of 0.16). [`Self::for_simulator`] sets 6.
+    pub confirm_sigmas: f64,
+    /// How closures waiting for another's agreement are compared, and how long they wait.
+    pub agreement: Agreement,
     /// The optimiser.
     pub optimizer: OptimizerOptions,
 }
@@ -87,7 +96,51 @@ impl Default for LoopClosureOptions {
             optimize_sigmas: 3.0,
             optimize_every_closures: 20,
             reject_sigmas: 6.0,
+            confirm_sigmas: f64::INFINITY,
+            agreement: Agreement::default(),
             optimizer: OptimizerOptions::default(),
+        }
+    }
+}
+
+impl LoopClosureOptions {
+    /// The simulator's robots' back end: a closure far from the estimate waits for another
+    /// submap's to agree. Their front end matches every 3 cm of travel and holds its chain far
+    /// better than the steps' σ say (the σ of a still step, counted at 10 Hz, adds up to decimetres
+    /// over a room), so a closure that asks for much is more likely an alias than drift, and a graph
+    /// yields to one closure over so long a chain: on classroom-two robot_0's closure 0.56 m off (a
+    /// desk's alias, 10.7 σ from the estimate) bent the graph from 0.020 to 0.150 m of ATE, and the
+    /// right closures that followed were then refused.
+    pub fn for_simulator() -> Self {
+        Self {
+            confirm_sigmas: 6.0,
+            ..Self::default()
+        }
+    }
+}
+
+/// When two closures to different submaps agree: each places its scan in the graph's frame through
+/// its submap's anchor, and carried along the trajectory from one scan to the other (a few metres,
+/// where the chain is accurate) the two placements differ by at most these. An alias repeats with
+/// its submap (one submap's desks aliased 0.56 m and 2 m, four and seven times in a row), so
+/// closures to the same submap never confirm each other.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Agreement {
+    /// Translation (m). Default 0.25 m.
+    pub within_m: f64,
+    /// Rotation (rad). Default 2°.
+    pub within_rad: f64,
+    /// A waiting closure is dropped after this much travel (m) unconfirmed. Default 12 m, two
+    /// submaps.
+    pub wait_m: f64,
+}
+
+impl Default for Agreement {
+    fn default() -> Self {
+        Self {
+            within_m: 0.25,
+            within_rad: 2f64.to_radians(),
+            wait_m: 12.0,
         }
     }
 }
@@ -163,6 +216,10 @@ pub struct BackEndStats {
     pub closures_accepted: usize,
     /// Closures dropped as contradicting the rest.
     pub closures_rejected: usize,
+    /// Closures that asked for a large correction and waited for another submap's to agree.
+    pub closures_held: usize,
+    /// Of those, the ones that another closure confirmed (both then entered the graph).
+    pub closures_confirmed: usize,
     /// Optimisations run.
     pub optimizations: usize,
     /// Seconds spent optimising.
@@ -176,6 +233,14 @@ pub struct BackEndStats {
 #[derive(Debug, Clone)]
 struct ScanRecord {
     beams: Vec<Beam>,
+    travel: f64,
+}
+
+/// A closure waiting for another submap's closure to agree with it.
+#[derive(Debug, Clone)]
+struct Held {
+    constraint: Constraint,
+    closure: Closure,
     travel: f64,
 }
 
@@ -217,6 +282,8 @@ pub struct BackEnd {
     hits: Vec<usize>,
     /// The submaps whose fields are frozen, least recently searched first.
     frozen: Vec<usize>,
+    /// Closures waiting for agreement, oldest first.
+    held: Vec<Held>,
 }
 
 impl BackEnd {
@@ -253,6 +320,7 @@ impl BackEnd {
             stats: BackEndStats::default(),
             hits: Vec::new(),
             frozen: Vec::new(),
+            held: Vec::new(),
         }
     }
 
@@ -421,6 +489,8 @@ impl BackEnd {
     fn search(&mut self, index: usize, points: &[Point2<f64>]) -> bool {
         let here = self.graph.pose(index);
         let travel = self.scans[index].travel;
+        let wait = self.options.agreement.wait_m;
+        self.held.retain(|h| travel - h.travel <= wait);
         let reach2 = self.options.search_range_m.powi(2);
         let near: Vec<Point2<f64>> = points
             .iter()
@@ -472,23 +542,65 @@ impl BackEnd {
                 continue;
             };
             self.stats.closures_found += 1;
-            let closure = Constraint {
+            let constraint = Constraint {
                 from: submap.anchor,
                 to: index,
                 measurement: refined,
                 information,
                 robust: true,
             };
-            urgent |= self.graph.mahalanobis(&closure) > self.options.optimize_sigmas;
-            self.closures.push(Closure {
+            let closure = Closure {
                 scan: index,
                 anchor: submap.anchor,
                 score,
-            });
-            self.graph.add_constraint(closure);
-            self.pending += 1;
+            };
+            let distance = self.graph.mahalanobis(&constraint);
+            if distance <= self.options.confirm_sigmas {
+                urgent |= distance > self.options.optimize_sigmas;
+                self.admit(constraint, closure);
+                continue;
+            }
+            self.stats.closures_held += 1;
+            match self
+                .held
+                .iter()
+                .position(|h| self.agree(&h.constraint, &constraint))
+            {
+                Some(at) => {
+                    let held = self.held.remove(at);
+                    self.stats.closures_confirmed += 2;
+                    self.admit(held.constraint, held.closure);
+                    self.admit(constraint, closure);
+                    urgent = true;
+                }
+                None => self.held.push(Held {
+                    constraint,
+                    closure,
+                    travel,
+                }),
+            }
         }
         urgent
+    }
+
+    /// Puts a closure into the graph, to be optimised.
+    fn admit(&mut self, constraint: Constraint, closure: Closure) {
+        self.closures.push(closure);
+        self.graph.add_constraint(constraint);
+        self.pending += 1;
+    }
+
+    /// Whether closures `a` and `b` (to different submaps) place their scans alike ([`Agreement`]).
+    fn agree(&self, a: &Constraint, b: &Constraint) -> bool {
+        if a.from == b.from {
+            return false;
+        }
+        let placed_a = self.graph.pose(a.from) * a.measurement;
+        let placed_b = self.graph.pose(b.from) * b.measurement;
+        let along = self.graph.pose(a.to).inverse() * self.graph.pose(b.to);
+        let apart = (placed_a * along).inverse() * placed_b;
+        apart.translation.vector.norm() <= self.options.agreement.within_m
+            && apart.rotation.angle().abs() <= self.options.agreement.within_rad
     }
 }
 
@@ -659,6 +771,38 @@ mod tests {
             assert!(
                 map_after > map_before + 0.2,
                 "{drift_deg}°: walls within a cell of the truth {map_before} → {map_after}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_simulators_back_end_closes_a_drifted_lap_once_two_submaps_agree() {
+        let world = ring();
+        let truth = lap_poses(1.3);
+        for drift_deg in [0.03f64, -0.05, 0.07] {
+            let mut open = back_end(never_closing());
+            let drifted = feed(&mut open, &world, &truth, drift_deg.to_radians());
+            let mut back_end = back_end(LoopClosureOptions::for_simulator());
+            let optimised = feed(&mut back_end, &world, &truth, drift_deg.to_radians());
+            let (before, after) = (
+                rmse(drifted.iter().copied(), &truth),
+                rmse(optimised.iter().copied(), &truth),
+            );
+            let stats = back_end.stats();
+            // The return asks for a large correction: its closures wait, and enter once the
+            // lap's first two submaps agree on where the robot is.
+            assert!(
+                stats.closures_held > 0 && stats.closures_confirmed >= 2,
+                "{drift_deg}°: {stats:?}"
+            );
+            assert!(
+                after < before / 4.0,
+                "{drift_deg}°: ATE {before} m → {after} m ({stats:?})"
+            );
+            assert!(
+                wall_precision(&back_end, &optimised, &world)
+                    > wall_precision(&back_end, &drifted, &world) + 0.1,
+                "{drift_deg}°: {stats:?}"
             );
         }
     }
