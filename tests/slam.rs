@@ -12,21 +12,25 @@ use mrmap::slam::SlamOptions;
 use std::path::{Path, PathBuf};
 use testenv::TestEnv;
 
+/// A whole run into `out` with `seed`, no progress bar, no bag, no middleware.
+fn quiet_run(out: &Path, seed: u64) -> RunOptions {
+    RunOptions {
+        out: out.to_path_buf(),
+        seed: Some(seed),
+        duration: None,
+        progress: false,
+        bag: None,
+        ros2: None,
+    }
+}
+
 #[test]
 fn classroom_three_robots_track_their_poses_and_map_the_walls() {
     let env = TestEnv::new();
     for seed in [3, 21] {
         let scenario = builtin::builtin("classroom-three").unwrap().unwrap();
         let out = env.path().join(format!("run-{seed}"));
-        let opts = RunOptions {
-            out: out.clone(),
-            seed: Some(seed),
-            duration: None,
-            progress: false,
-            bag: None,
-            ros2: None,
-        };
-        let report = run(scenario, &opts).unwrap();
+        let report = run(scenario, &quiet_run(&out, seed)).unwrap();
         for r in &report.robots {
             let ate = r.slam.ate.unwrap().rmse_m;
             let odometry = r.slam.odometry_ate.unwrap().rmse_m;
@@ -66,15 +70,8 @@ fn loop_closure_among_the_classrooms_desks_keeps_the_aliases_out() {
         for robot in &mut scenario.robots {
             robot.slam.loop_closure = true;
         }
-        let opts = RunOptions {
-            out: env.path().join(format!("run-{seed}")),
-            seed: Some(seed),
-            duration: None,
-            progress: false,
-            bag: None,
-            ros2: None,
-        };
-        let report = run(scenario, &opts).unwrap();
+        let out = env.path().join(format!("run-{seed}"));
+        let report = run(scenario, &quiet_run(&out, seed)).unwrap();
         for r in &report.robots {
             let ate = r.slam.ate.unwrap().rmse_m;
             let f1 = r.map.occupied_tol1.f1;
