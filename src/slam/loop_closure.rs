@@ -702,6 +702,20 @@ mod tests {
         }
     }
 
+    /// The poses of a front end drifting by `drift_rad` per scan along `truth`, alone and with a
+    /// back end of `options`, and that back end.
+    fn drifted_and_closed(
+        world: &World,
+        truth: &[Pose2],
+        drift_rad: f64,
+        options: LoopClosureOptions,
+    ) -> (Vec<Pose2>, Vec<Pose2>, BackEnd) {
+        let drifted = feed(&mut back_end(never_closing()), world, truth, drift_rad);
+        let mut closing = back_end(options);
+        let closed = feed(&mut closing, world, truth, drift_rad);
+        (drifted, closed, closing)
+    }
+
     fn rmse(estimates: impl Iterator<Item = Pose2>, truth: &[Pose2]) -> f64 {
         let squares: Vec<f64> = estimates
             .zip(truth)
@@ -749,10 +763,12 @@ mod tests {
         let world = ring();
         let truth = lap_poses(1.3);
         for drift_deg in [0.03f64, -0.05, 0.07] {
-            let mut open = back_end(never_closing());
-            let drifted = feed(&mut open, &world, &truth, drift_deg.to_radians());
-            let mut back_end = back_end(LoopClosureOptions::default());
-            let optimised = feed(&mut back_end, &world, &truth, drift_deg.to_radians());
+            let (drifted, optimised, back_end) = drifted_and_closed(
+                &world,
+                &truth,
+                drift_deg.to_radians(),
+                LoopClosureOptions::default(),
+            );
             let (before, after) = (
                 rmse(drifted.iter().copied(), &truth),
                 rmse(optimised.iter().copied(), &truth),
@@ -780,10 +796,12 @@ mod tests {
         let world = ring();
         let truth = lap_poses(1.3);
         for drift_deg in [0.03f64, -0.05, 0.07] {
-            let mut open = back_end(never_closing());
-            let drifted = feed(&mut open, &world, &truth, drift_deg.to_radians());
-            let mut back_end = back_end(LoopClosureOptions::for_simulator());
-            let optimised = feed(&mut back_end, &world, &truth, drift_deg.to_radians());
+            let (drifted, optimised, back_end) = drifted_and_closed(
+                &world,
+                &truth,
+                drift_deg.to_radians(),
+                LoopClosureOptions::for_simulator(),
+            );
             let (before, after) = (
                 rmse(drifted.iter().copied(), &truth),
                 rmse(optimised.iter().copied(), &truth),
@@ -872,10 +890,8 @@ mod tests {
         let world = ring();
         // Half a lap: no place is seen twice from far along the trajectory.
         let truth = lap_poses(0.5);
-        let mut open = back_end(never_closing());
-        let drifted = feed(&mut open, &world, &truth, 0.001);
-        let mut closing = back_end(LoopClosureOptions::default());
-        let poses = feed(&mut closing, &world, &truth, 0.001);
+        let (drifted, poses, closing) =
+            drifted_and_closed(&world, &truth, 0.001, LoopClosureOptions::default());
         let stats = closing.stats();
         assert_eq!(stats.closures_found, 0, "{stats:?}");
         assert!(stats.submaps >= 2);
