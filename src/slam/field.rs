@@ -19,6 +19,8 @@ pub struct LikelihoodField {
     /// The kernel row by row: its offset dy, its first dx, and its values from there on.
     kernel: Vec<(i32, i32, Vec<f32>)>,
     stamped: Vec<bool>,
+    /// The indices of the stamped cells, in the order stamped: what a growth carries over.
+    stamped_cells: Vec<usize>,
     /// Level 0 is the field itself; level k holds the maximum over blocks of 2^k × 2^k cells.
     levels: Vec<Level>,
     /// When frozen: level k holds, for every cell (c, r) from −(2^k − 1), the maximum over
@@ -92,6 +94,7 @@ impl LikelihoodField {
             sigma_cells,
             kernel,
             stamped: vec![false; geometry.len()],
+            stamped_cells: Vec::new(),
             levels,
             sliding: None,
             spare: Vec::new(),
@@ -138,6 +141,7 @@ impl LikelihoodField {
         };
         self.levels[0].values.fill(0.0);
         self.stamped.fill(false);
+        self.stamped_cells.clear();
         self.stamp_all(map);
         if frozen {
             self.freeze();
@@ -146,37 +150,106 @@ impl LikelihoodField {
 
     /// Stamps every occupied cell of `map` into an empty field and pools the pyramid.
     fn stamp_all(&mut self, map: &OccupancyGrid) {
-        let (w, h) = (self.geometry.width() as i32, self.geometry.height() as i32);
+        let (w, h) = (self.geometry.width(), self.geometry.height());
         let base = &mut self.levels[0].values;
         for i in 0..map.geometry().len() {
             if map.state(i) != CellState::Occupied {
                 continue;
             }
             self.stamped[i] = true;
-            let (c, r) = self.geometry.col_row(i);
-            let (c, r) = (c as i32, r as i32);
-            // Row by row, each clipped to the field once: the same maxima as stamping cell by
-            // cell, and the pyramid pooled once from them below.
-            for (dy, dx, values) in &self.kernel {
-                let y = r + dy;
-                if y < 0 || y >= h {
-                    continue;
-                }
-                let (x0, x1) = ((c + dx).max(0), (c + dx + values.len() as i32).min(w));
-                if x0 >= x1 {
-                    continue;
-                }
-                let row = (y * w) as usize;
-                let from = (x0 - (c + dx)) as usize;
-                for (cell, v) in base[row + x0 as usize..row + x1 as usize]
-                    .iter_mut()
-                    .zip(&values[from..])
-                {
-                    *cell = cell.max(*v);
-                }
-            }
+            self.stamped_cells.push(i);
+            stamp_rows(base, (w, h), &self.kernel, (i % w, i / w));
         }
         self.pool_levels();
+    }
+
+    /// This field carried onto `map`, the map it was made for grown: the same resolution, old
+    /// cells at their world positions (the origin moved by whole cells). Old values move with
+    /// their cells, the stamps that the old edge clipped are made whole, and the stamps of cells
+    /// that are no longer occupied are taken out, so that the field equals [`Self::of_map`] of
+    /// `map` once [`Self::update`] has brought in the cells that became occupied since the last
+    /// update. A map that a robot's scans grow keeps most of its walls: stamping them all again
+    /// at each growth of a SLAM front end's local maps was 17 % of Edmonton's instructions.
+    /// `None` when `map` is no such growth.
+    pub fn grown_onto(&self, map: &OccupancyGrid) -> Option<Self> {
+        let (old, new) = (&self.geometry, map.geometry());
+        let corner = new.to_cell_coords(&old.from_cell_coords(0.0, 0.0));
+        let (dc, dr) = (corner.0.round(), corner.1.round());
+        let whole = (corner.0 - dc).abs() < 1e-6 && (corner.1 - dr).abs() < 1e-6;
+        if old.resolution() != new.resolution()
+            || !old.is_axis_aligned()
+            || !new.is_axis_aligned()
+            || !whole
+            || dc < 0.0
+            || dr < 0.0
+        {
+            return None;
+        }
+        let (dc, dr) = (dc as usize, dr as usize);
+        let (w, h) = (old.width(), old.height());
+        let (nw, nh) = (new.width(), new.height());
+        if dc + w > nw || dr + h > nh {
+            return None;
+        }
+        let mut grown = Self::new(*new, self.sigma_cells, self.depth());
+        copy_into(
+            &self.levels[0].values,
+            w,
+            &mut grown.levels[0].values,
+            nw,
+            (dc, dr),
+        );
+        let reach = self
+            .kernel
+            .first()
+            .map_or(0, |row| row.0.unsigned_abs() as usize);
+        let near_edge =
+            |c: usize, r: usize| c < reach || r < reach || c + reach >= w || r + reach >= h;
+        // Each stamped cell where it lands, whether it is still a wall, and whether the old edge
+        // clipped its stamp.
+        let mut stale = Vec::new();
+        let mut clipped = Vec::new();
+        for &i in &self.stamped_cells {
+            let (c, r) = (i % w, i / w);
+            let (nc, nr) = (c + dc, r + dr);
+            let moved = nr * nw + nc;
+            if map.state(moved) != CellState::Occupied {
+                stale.push((nc, nr));
+                continue;
+            }
+            grown.stamped[moved] = true;
+            grown.stamped_cells.push(moved);
+            if near_edge(c, r) {
+                clipped.push((nc, nr));
+            }
+        }
+        // Cells within `reach` of (c, r) on each axis, clipped to the grown field.
+        let around = |(c, r): (usize, usize), reach: usize| {
+            let cols = c.saturating_sub(reach)..(c + reach + 1).min(nw);
+            (r.saturating_sub(reach)..(r + reach + 1).min(nh))
+                .flat_map(move |y| cols.clone().map(move |x| y * nw + x))
+        };
+        // A stale stamp reached `reach` cells: those cells are cleared, and the stamps of the
+        // walls within twice that, which are all that reach them, made again.
+        for &cell in &stale {
+            for i in around(cell, reach) {
+                grown.levels[0].values[i] = 0.0;
+            }
+        }
+        let mut restamp: Vec<(usize, usize)> = stale
+            .iter()
+            .flat_map(|&cell| around(cell, 2 * reach))
+            .filter(|&i| grown.stamped[i])
+            .map(|i| (i % nw, i / nw))
+            .chain(clipped)
+            .collect();
+        restamp.sort_unstable();
+        restamp.dedup();
+        for cell in restamp {
+            stamp_rows(&mut grown.levels[0].values, (nw, nh), &grown.kernel, cell);
+        }
+        grown.pool_levels();
+        Some(grown)
     }
 
     /// Brings in the cells of `map` at `indices` that are occupied and not yet stamped.
@@ -190,6 +263,7 @@ impl LikelihoodField {
 
     fn stamp(&mut self, index: usize) {
         self.stamped[index] = true;
+        self.stamped_cells.push(index);
         let (c, r) = self.geometry.col_row(index);
         let (w, h) = (self.geometry.width() as i32, self.geometry.height() as i32);
         let (c, r) = (c as i32, r as i32);
@@ -481,6 +555,51 @@ impl LikelihoodField {
     }
 }
 
+/// `src`, a grid `width` cells wide, written into `dst`, one `to_width` wide, with its cell (0, 0)
+/// at `(col, row)`.
+fn copy_into<T: Copy>(
+    src: &[T],
+    width: usize,
+    dst: &mut [T],
+    to_width: usize,
+    (col, row): (usize, usize),
+) {
+    for (r, cells) in src.chunks_exact(width).enumerate() {
+        let to = (row + r) * to_width + col;
+        dst[to..to + width].copy_from_slice(cells);
+    }
+}
+
+/// Raises the field `base` (`width × height` cells) to `kernel` centred on cell `(col, row)`,
+/// row by row, each row clipped to the field once.
+fn stamp_rows(
+    base: &mut [f32],
+    (width, height): (usize, usize),
+    kernel: &[(i32, i32, Vec<f32>)],
+    (col, row): (usize, usize),
+) {
+    let (w, h) = (width as i32, height as i32);
+    let (c, r) = (col as i32, row as i32);
+    for (dy, dx, values) in kernel {
+        let y = r + dy;
+        if y < 0 || y >= h {
+            continue;
+        }
+        let (x0, x1) = ((c + dx).max(0), (c + dx + values.len() as i32).min(w));
+        if x0 >= x1 {
+            continue;
+        }
+        let start = (y * w) as usize;
+        let from = (x0 - (c + dx)) as usize;
+        for (cell, v) in base[start + x0 as usize..start + x1 as usize]
+            .iter_mut()
+            .zip(&values[from..])
+        {
+            *cell = cell.max(*v);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -719,6 +838,111 @@ mod tests {
                     assert_eq!(field.bound(k, c, r), fresh.bound(k, c, r), "level {k}");
                 }
             }
+        }
+    }
+
+    /// `map` grown by `(left, bottom, right, top)` cells, the new cells occupied at random and
+    /// `changed` old cells at random made occupied or free; also the indices of every cell that
+    /// became occupied.
+    fn grown_map(
+        map: &OccupancyGrid,
+        (left, bottom, right, top): (usize, usize, usize, usize),
+        changed: usize,
+        rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> (OccupancyGrid, Vec<usize>) {
+        let geo = map.geometry();
+        let res = geo.resolution();
+        let (w, h) = (geo.width() + left + right, geo.height() + bottom + top);
+        let origin = pose(-(left as f64) * res, -(bottom as f64) * res, 0.0);
+        let grown_geo = GridGeometry::new(res, origin, w, h).unwrap();
+        let mut states = vec![CellState::Unknown; w * h];
+        for i in 0..geo.len() {
+            let (c, r) = geo.col_row(i);
+            states[(r + bottom) * w + c + left] = map.state(i);
+        }
+        for (i, state) in states.iter_mut().enumerate() {
+            let (c, r) = (i % w, i / w);
+            let old =
+                c >= left && c < left + geo.width() && r >= bottom && r < bottom + geo.height();
+            if !old && rng.random_bool(0.03) {
+                *state = CellState::Occupied;
+            }
+        }
+        for _ in 0..changed {
+            let (c, r) = (
+                rng.random_range(0..geo.width()),
+                rng.random_range(0..geo.height()),
+            );
+            states[(r + bottom) * w + c + left] = if rng.random_bool(0.5) {
+                CellState::Occupied
+            } else {
+                CellState::Free
+            };
+        }
+        let grown = OccupancyGrid::from_states(grown_geo, &states);
+        let became: Vec<usize> = (0..grown_geo.len())
+            .filter(|&i| {
+                let (c, r) = (i % w, i / w);
+                let was = c >= left
+                    && c < left + geo.width()
+                    && r >= bottom
+                    && r < bottom + geo.height()
+                    && map.state((r - bottom) * geo.width() + c - left) == CellState::Occupied;
+                grown.state(i) == CellState::Occupied && !was
+            })
+            .collect();
+        (grown, became)
+    }
+
+    #[test]
+    fn a_field_carried_onto_its_grown_map_equals_the_grown_maps_own() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for seed in 0..24 {
+            let (w, h) = (rng.random_range(9..40), rng.random_range(9..40));
+            let map = random_map(100 + seed, w, h);
+            let sigma = [0.7, 1.0, 1.6][seed as usize % 3];
+            let depth = 1 + seed as usize % 4;
+            let field = LikelihoodField::of_map(&map, sigma, depth);
+            // Each side grows or not: the edges that stay clip the kernels as before.
+            let mut margin = || rng.random_range(0..3usize) * rng.random_range(0..9usize);
+            let margins = (margin(), margin(), margin(), margin());
+            let (grown, became) = grown_map(&map, margins, 12, &mut rng);
+            let mut carried = field.grown_onto(&grown).expect("a growth");
+            carried.update(&grown, &became);
+            let fresh = LikelihoodField::of_map(&grown, sigma, depth);
+            let (gw, gh) = (
+                grown.geometry().width() as i32,
+                grown.geometry().height() as i32,
+            );
+            for k in 0..=depth {
+                let span = 1 << k;
+                for r in (-span..gh + span).step_by(span as usize) {
+                    for c in (-span..gw + span).step_by(span as usize) {
+                        assert_eq!(
+                            carried.bound(k, c, r),
+                            fresh.bound(k, c, r),
+                            "seed {seed}, level {k}, cell ({c}, {r}), margins {margins:?}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_field_is_carried_only_onto_a_growth_of_its_map() {
+        let map = random_map(21, 30, 30);
+        let field = LikelihoodField::of_map(&map, 1.0, 2);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let (grown, _) = grown_map(&map, (4, 0, 0, 2), 0, &mut rng);
+        assert!(field.grown_onto(&grown).is_some());
+        let geo = grown.geometry();
+        let at = |x: f64, res: f64| {
+            GridGeometry::new(res, pose(x, 0.0, 0.0), geo.width(), geo.height()).unwrap()
+        };
+        // Cells shifted by half a cell, another resolution, a grid that lost old cells.
+        for other in [at(-0.225, 0.05), at(-0.2, 0.1), at(0.05, 0.05)] {
+            assert!(field.grown_onto(&OccupancyGrid::new(other)).is_none());
         }
     }
 

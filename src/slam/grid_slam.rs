@@ -724,7 +724,7 @@ impl GridSlam {
             }
             self.take_rebuilt_map();
         }
-        self.grow_to_fit(&at);
+        let grew = self.grow_to_fit(&at);
         let map = self
             .map
             .as_mut()
@@ -741,12 +741,16 @@ impl GridSlam {
         if self.back_end.is_some() {
             return;
         }
-        self.since_rebuild += 1;
         match &mut self.field {
-            Some(field) if self.since_rebuild < self.options.field_rebuild_every => {
-                field.update(map, &self.hits);
-            }
-            _ => {
+            Some(field) => keep_up(
+                field,
+                &mut self.since_rebuild,
+                map,
+                &self.hits,
+                grew,
+                &self.options,
+            ),
+            None => {
                 self.field = Some(LikelihoodField::of_map(
                     map,
                     self.options.field_sigma_cells,
@@ -776,14 +780,16 @@ impl GridSlam {
         OccupancyGrid::new(geometry)
     }
 
-    /// Grows a growing map so that the robot (at `at`) and every beam end lie inside it.
-    fn grow_to_fit(&mut self, at: &Pose2) {
+    /// Grows a growing map so that the robot (at `at`) and every beam end lie inside it; whether
+    /// it grew.
+    fn grow_to_fit(&mut self, at: &Pose2) -> bool {
         let map = self.map.as_ref().expect("a map exists");
-        if let Some(grown) = self.grown(map, &self.beams, at) {
+        let grown = self.grown(map, &self.beams, at);
+        let grew = grown.is_some();
+        if let Some(grown) = grown {
             self.map = Some(grown);
-            // The field is rebuilt on the new geometry right after this insertion.
-            self.field = None;
         }
+        grew
     }
 }
 
@@ -802,13 +808,40 @@ impl LocalMap {
             self.map = grown;
         }
         self.inserter.insert(&mut self.map, robot, beams, hits);
-        self.since_rebuild += 1;
-        if regrown || self.since_rebuild >= options.field_rebuild_every {
-            self.field = LikelihoodField::of_map(&self.map, options.field_sigma_cells, FIELD_DEPTH);
-            self.since_rebuild = 0;
-        } else {
-            self.field.update(&self.map, hits);
-        }
+        keep_up(
+            &mut self.field,
+            &mut self.since_rebuild,
+            &self.map,
+            hits,
+            regrown,
+            options,
+        );
+    }
+}
+
+/// Brings `field` up to `map` after an insertion that gave `hits` (and grew the map, if `grew`):
+/// stamps the new walls, or every `field_rebuild_every` insertions makes the field anew, which
+/// also takes out the stamps of cells that stopped being walls. On a grown map the field is
+/// carried over, which equals making it anew at a fraction of the cost.
+fn keep_up(
+    field: &mut LikelihoodField,
+    since_rebuild: &mut usize,
+    map: &OccupancyGrid,
+    hits: &[usize],
+    grew: bool,
+    options: &SlamOptions,
+) {
+    *since_rebuild += 1;
+    let carried = grew.then(|| field.grown_onto(map)).flatten();
+    if let Some(carried) = carried {
+        *field = carried;
+        field.update(map, hits);
+        *since_rebuild = 0;
+    } else if grew || *since_rebuild >= options.field_rebuild_every {
+        *field = LikelihoodField::of_map(map, options.field_sigma_cells, FIELD_DEPTH);
+        *since_rebuild = 0;
+    } else {
+        field.update(map, hits);
     }
 }
 
