@@ -63,6 +63,31 @@ impl LikelihoodField {
     /// An empty field (no occupied cell) over `geometry`, with a kernel of `sigma_cells` and a
     /// pyramid of `depth` levels above the field.
     pub fn new(geometry: GridGeometry, sigma_cells: f64, depth: usize) -> Self {
+        let len = geometry.len();
+        let mut field = Self::unpooled(
+            geometry,
+            sigma_cells,
+            depth,
+            vec![0.0; len],
+            vec![false; len],
+        );
+        for level in &mut field.levels[1..] {
+            level.values = vec![0.0; level.width * level.height];
+        }
+        field
+    }
+
+    /// A field whose level 0 is `base` and whose `stamped` cells are stamped into it, with the
+    /// pyramid above left empty for [`Self::pool_levels`] to fill (zeroing it first would be a
+    /// pass over the whole field for nothing).
+    fn unpooled(
+        geometry: GridGeometry,
+        sigma_cells: f64,
+        depth: usize,
+        base: Vec<f32>,
+        stamped: Vec<bool>,
+    ) -> Self {
+        debug_assert_eq!(base.len(), geometry.len());
         let radius = (3.0 * sigma_cells).ceil() as i32;
         // Row by row: each row of a disc is one run of cells.
         let mut kernel: Vec<(i32, i32, Vec<f32>)> = Vec::new();
@@ -78,22 +103,19 @@ impl LikelihoodField {
                 kernel.push((dy, first, run.into_iter().map(|(_, v)| v).collect()));
             }
         }
+        let mut base = Some(base);
         let levels = (0..=depth)
-            .map(|k| {
-                let width = geometry.width().div_ceil(1 << k);
-                let height = geometry.height().div_ceil(1 << k);
-                Level {
-                    width,
-                    height,
-                    values: vec![0.0; width * height],
-                }
+            .map(|k| Level {
+                width: geometry.width().div_ceil(1 << k),
+                height: geometry.height().div_ceil(1 << k),
+                values: base.take().unwrap_or_default(),
             })
             .collect();
         Self {
             geometry,
             sigma_cells,
             kernel,
-            stamped: vec![false; geometry.len()],
+            stamped,
             stamped_cells: Vec::new(),
             levels,
             sliding: None,
@@ -103,9 +125,14 @@ impl LikelihoodField {
 
     /// The field of every occupied cell of `map`.
     pub fn of_map(map: &OccupancyGrid, sigma_cells: f64, depth: usize) -> Self {
-        let mut field = Self::new(*map.geometry(), sigma_cells, depth);
-        // A new field is empty already: a growing map's fields are made anew at every growth,
-        // and clearing them once more cost as much as stamping them.
+        let len = map.geometry().len();
+        let mut field = Self::unpooled(
+            *map.geometry(),
+            sigma_cells,
+            depth,
+            vec![0.0; len],
+            vec![false; len],
+        );
         field.stamp_all(map);
         field
     }
@@ -163,15 +190,15 @@ impl LikelihoodField {
         self.pool_levels();
     }
 
-    /// This field carried onto `map`, the map it was made for grown: the same resolution, old
-    /// cells at their world positions (the origin moved by whole cells). Old values move with
-    /// their cells, the stamps that the old edge clipped are made whole, and the stamps of cells
-    /// that are no longer occupied are taken out, so that the field equals [`Self::of_map`] of
-    /// `map` once [`Self::update`] has brought in the cells that became occupied since the last
-    /// update. A map that a robot's scans grow keeps most of its walls: stamping them all again
-    /// at each growth of a SLAM front end's local maps was 17 % of Edmonton's instructions.
-    /// `None` when `map` is no such growth.
-    pub fn grown_onto(&self, map: &OccupancyGrid) -> Option<Self> {
+    /// This field carried onto `map`, the map it was made for as it is now, grown or not: the
+    /// same resolution, old cells at their world positions (the origin moved by whole cells). Old
+    /// values move with their cells, the stamps that the old edge clipped are made whole, and the
+    /// stamps of cells that are no longer occupied are taken out, so that the field equals
+    /// [`Self::of_map`] of `map` once [`Self::update`] has brought in the cells that became
+    /// occupied since the last update. A map that a robot's scans grow keeps most of its walls:
+    /// stamping them all again at each growth of a SLAM front end's local maps was 17 % of
+    /// Edmonton's instructions. `None` when `map` is no such map.
+    pub fn carried_onto(&self, map: &OccupancyGrid) -> Option<Self> {
         let (old, new) = (&self.geometry, map.geometry());
         let corner = new.to_cell_coords(&old.from_cell_coords(0.0, 0.0));
         let (dc, dr) = (corner.0.round(), corner.1.round());
@@ -191,13 +218,17 @@ impl LikelihoodField {
         if dc + w > nw || dr + h > nh {
             return None;
         }
-        let mut grown = Self::new(*new, self.sigma_cells, self.depth());
-        copy_into(
-            &self.levels[0].values,
-            w,
-            &mut grown.levels[0].values,
-            nw,
-            (dc, dr),
+        let placement = Placement {
+            width: w,
+            to: (nw, nh),
+            at: (dc, dr),
+        };
+        let mut grown = Self::unpooled(
+            *new,
+            self.sigma_cells,
+            self.depth(),
+            placement.placed(&self.levels[0].values, 0.0),
+            placement.placed(&self.stamped, false),
         );
         let reach = self
             .kernel
@@ -214,10 +245,10 @@ impl LikelihoodField {
             let (nc, nr) = (c + dc, r + dr);
             let moved = nr * nw + nc;
             if map.state(moved) != CellState::Occupied {
+                grown.stamped[moved] = false;
                 stale.push((nc, nr));
                 continue;
             }
-            grown.stamped[moved] = true;
             grown.stamped_cells.push(moved);
             if near_edge(c, r) {
                 clipped.push((nc, nr));
@@ -349,25 +380,27 @@ impl LikelihoodField {
             let (lower, upper) = self.levels.split_at_mut(k);
             let below = &lower[k - 1];
             let level = &mut upper[0];
+            // Written afresh, each value once (a rebuild keeps the buffer).
+            let mut values = std::mem::take(&mut level.values);
+            values.clear();
+            values.reserve(level.width * level.height);
             let mut rows = below.values.chunks_exact(below.width);
-            for out in level.values.chunks_exact_mut(level.width) {
+            for _ in 0..level.height {
                 // Level k has half as many rows as level k − 1, rounded up: each row pools a pair
                 // of rows, the last maybe one, with 0 for the row past the edge.
                 let first = rows.next().expect("a row below each pooled row");
                 match rows.next() {
-                    Some(second) => {
-                        for ((o, a), b) in out.iter_mut().zip(first.chunks(2)).zip(second.chunks(2))
-                        {
-                            *o = pooled(a).max(pooled(b));
-                        }
-                    }
-                    None => {
-                        for (o, a) in out.iter_mut().zip(first.chunks(2)) {
-                            *o = pooled(a).max(0.0);
-                        }
-                    }
+                    Some(second) => values.extend(
+                        first
+                            .chunks(2)
+                            .zip(second.chunks(2))
+                            .map(|(a, b)| pooled(a).max(pooled(b))),
+                    ),
+                    None => values.extend(first.chunks(2).map(|a| pooled(a).max(0.0))),
                 }
             }
+            debug_assert_eq!(values.len(), level.width * level.height);
+            level.values = values;
         }
     }
 
@@ -555,18 +588,28 @@ impl LikelihoodField {
     }
 }
 
-/// `src`, a grid `width` cells wide, written into `dst`, one `to_width` wide, with its cell (0, 0)
-/// at `(col, row)`.
-fn copy_into<T: Copy>(
-    src: &[T],
+/// Where a grid `width` cells wide lies in a larger one of `to` (columns, rows): its cell (0, 0)
+/// at `at`.
+struct Placement {
     width: usize,
-    dst: &mut [T],
-    to_width: usize,
-    (col, row): (usize, usize),
-) {
-    for (r, cells) in src.chunks_exact(width).enumerate() {
-        let to = (row + r) * to_width + col;
-        dst[to..to + width].copy_from_slice(cells);
+    to: (usize, usize),
+    at: (usize, usize),
+}
+
+impl Placement {
+    /// The larger grid's cells: `cells` (the smaller grid's, row by row) in place, `fill` around
+    /// them, each written once.
+    fn placed<T: Copy>(&self, cells: &[T], fill: T) -> Vec<T> {
+        let ((nw, nh), (dc, dr)) = (self.to, self.at);
+        let mut out = Vec::with_capacity(nw * nh);
+        out.resize(dr * nw, fill);
+        for row in cells.chunks_exact(self.width) {
+            out.resize(out.len() + dc, fill);
+            out.extend_from_slice(row);
+            out.resize(out.len() + nw - dc - self.width, fill);
+        }
+        out.resize(nw * nh, fill);
+        out
     }
 }
 
@@ -895,7 +938,7 @@ mod tests {
     }
 
     #[test]
-    fn a_field_carried_onto_its_grown_map_equals_the_grown_maps_own() {
+    fn a_field_carried_onto_its_changed_or_grown_map_equals_that_maps_own() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         for seed in 0..24 {
             let (w, h) = (rng.random_range(9..40), rng.random_range(9..40));
@@ -905,9 +948,13 @@ mod tests {
             let field = LikelihoodField::of_map(&map, sigma, depth);
             // Each side grows or not: the edges that stay clip the kernels as before.
             let mut margin = || rng.random_range(0..3usize) * rng.random_range(0..9usize);
-            let margins = (margin(), margin(), margin(), margin());
+            // Every sixth keeps its size: walls only come and go.
+            let margins = match seed % 6 {
+                0 => (0, 0, 0, 0),
+                _ => (margin(), margin(), margin(), margin()),
+            };
             let (grown, became) = grown_map(&map, margins, 12, &mut rng);
-            let mut carried = field.grown_onto(&grown).expect("a growth");
+            let mut carried = field.carried_onto(&grown).expect("a growth");
             carried.update(&grown, &became);
             let fresh = LikelihoodField::of_map(&grown, sigma, depth);
             let (gw, gh) = (
@@ -930,19 +977,19 @@ mod tests {
     }
 
     #[test]
-    fn a_field_is_carried_only_onto_a_growth_of_its_map() {
+    fn a_field_is_carried_only_onto_its_map_or_a_growth_of_it() {
         let map = random_map(21, 30, 30);
         let field = LikelihoodField::of_map(&map, 1.0, 2);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         let (grown, _) = grown_map(&map, (4, 0, 0, 2), 0, &mut rng);
-        assert!(field.grown_onto(&grown).is_some());
+        assert!(field.carried_onto(&grown).is_some());
         let geo = grown.geometry();
         let at = |x: f64, res: f64| {
             GridGeometry::new(res, pose(x, 0.0, 0.0), geo.width(), geo.height()).unwrap()
         };
         // Cells shifted by half a cell, another resolution, a grid that lost old cells.
         for other in [at(-0.225, 0.05), at(-0.2, 0.1), at(0.05, 0.05)] {
-            assert!(field.grown_onto(&OccupancyGrid::new(other)).is_none());
+            assert!(field.carried_onto(&OccupancyGrid::new(other)).is_none());
         }
     }
 

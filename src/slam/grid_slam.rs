@@ -182,8 +182,8 @@ pub struct SlamOptions {
     /// Width of the likelihood field's kernel (cells). Default 1.5 (1 fits simulated scans as well
     /// but loses real ones, whose walls are a cell or two thick).
     pub field_sigma_cells: f64,
-    /// Rebuild the likelihood field from scratch every this many scans (stale stamps of cells
-    /// that stopped being occupied go away). Default 50.
+    /// Renew the likelihood field every this many scans, as if made from scratch (stale stamps of
+    /// cells that stopped being occupied go away). Default 50.
     pub field_rebuild_every: usize,
     /// A local (Gauss–Newton) match from the odometry prediction scoring at least this mean field
     /// value is taken without the correlative search. Default 0.7; 1 (or more) always searches.
@@ -820,9 +820,10 @@ impl LocalMap {
 }
 
 /// Brings `field` up to `map` after an insertion that gave `hits` (and grew the map, if `grew`):
-/// stamps the new walls, or every `field_rebuild_every` insertions makes the field anew, which
-/// also takes out the stamps of cells that stopped being walls. On a grown map the field is
-/// carried over, which equals making it anew at a fraction of the cost.
+/// stamps the new walls, or, on a grown map and every `field_rebuild_every` insertions, renews
+/// the field, which also takes out the stamps of cells that stopped being walls. A renewal
+/// carries the field over ([`LikelihoodField::carried_onto`]): the same field as one made anew, at
+/// a fraction of the cost.
 fn keep_up(
     field: &mut LikelihoodField,
     since_rebuild: &mut usize,
@@ -832,16 +833,17 @@ fn keep_up(
     options: &SlamOptions,
 ) {
     *since_rebuild += 1;
-    let carried = grew.then(|| field.grown_onto(map)).flatten();
-    if let Some(carried) = carried {
-        *field = carried;
+    if !grew && *since_rebuild < options.field_rebuild_every {
         field.update(map, hits);
-        *since_rebuild = 0;
-    } else if grew || *since_rebuild >= options.field_rebuild_every {
-        *field = LikelihoodField::of_map(map, options.field_sigma_cells, FIELD_DEPTH);
-        *since_rebuild = 0;
-    } else {
-        field.update(map, hits);
+        return;
+    }
+    *since_rebuild = 0;
+    match field.carried_onto(map) {
+        Some(carried) => {
+            *field = carried;
+            field.update(map, hits);
+        }
+        None => *field = LikelihoodField::of_map(map, options.field_sigma_cells, FIELD_DEPTH),
     }
 }
 
