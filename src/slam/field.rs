@@ -664,6 +664,28 @@ mod tests {
         OccupancyGrid::from_states(geo, &states)
     }
 
+    /// Asserts that `a` and `b` bound alike at every level up to `depth`, for every window that
+    /// starts among `cols × rows`.
+    fn assert_same_bounds(
+        a: &LikelihoodField,
+        b: &LikelihoodField,
+        depth: usize,
+        (cols, rows): (std::ops::Range<i32>, std::ops::Range<i32>),
+        case: &str,
+    ) {
+        for k in 0..=depth {
+            for r in rows.clone() {
+                for c in cols.clone() {
+                    assert_eq!(
+                        a.bound(k, c, r),
+                        b.bound(k, c, r),
+                        "{case}, level {k}, ({c}, {r})"
+                    );
+                }
+            }
+        }
+    }
+
     #[test]
     fn field_is_the_kernel_of_the_nearest_wall() {
         let map = random_map(3, 40, 30);
@@ -756,17 +778,13 @@ mod tests {
             field.update(&full, &late);
             let mut fresh = LikelihoodField::of_map(&full, 1.0, 4);
             fresh.freeze();
-            for k in 0..=4 {
-                for r in -18..32 {
-                    for c in -18..40 {
-                        assert_eq!(
-                            field.bound(k, c, r),
-                            fresh.bound(k, c, r),
-                            "seed {seed}, level {k}, ({c}, {r})"
-                        );
-                    }
-                }
-            }
+            assert_same_bounds(
+                &field,
+                &fresh,
+                4,
+                (-18..40, -18..32),
+                &format!("seed {seed}"),
+            );
         }
     }
 
@@ -875,13 +893,7 @@ mod tests {
             }
         }
         // The rebuild pools its pyramid once; the updates raised it stamp by stamp.
-        for k in 1..=2 {
-            for r in -4..54 {
-                for c in -4..54 {
-                    assert_eq!(field.bound(k, c, r), fresh.bound(k, c, r), "level {k}");
-                }
-            }
-        }
+        assert_same_bounds(&field, &fresh, 2, (-4..54, -4..54), "updates");
     }
 
     /// `map` grown by `(left, bottom, right, top)` cells, the new cells occupied at random and
@@ -945,7 +957,11 @@ mod tests {
             let map = random_map(100 + seed, w, h);
             let sigma = [0.7, 1.0, 1.6][seed as usize % 3];
             let depth = 1 + seed as usize % 4;
-            let field = LikelihoodField::of_map(&map, sigma, depth);
+            let mut field = LikelihoodField::of_map(&map, sigma, depth);
+            // A frozen field (the local map a front end matches against) carries the same.
+            if seed % 2 == 1 {
+                field.freeze();
+            }
             // Each side grows or not: the edges that stay clip the kernels as before.
             let mut margin = || rng.random_range(0..3usize) * rng.random_range(0..9usize);
             // Every sixth keeps its size: walls only come and go.
@@ -961,18 +977,9 @@ mod tests {
                 grown.geometry().width() as i32,
                 grown.geometry().height() as i32,
             );
-            for k in 0..=depth {
-                let span = 1 << k;
-                for r in (-span..gh + span).step_by(span as usize) {
-                    for c in (-span..gw + span).step_by(span as usize) {
-                        assert_eq!(
-                            carried.bound(k, c, r),
-                            fresh.bound(k, c, r),
-                            "seed {seed}, level {k}, cell ({c}, {r}), margins {margins:?}"
-                        );
-                    }
-                }
-            }
+            let windows = (-16..gw + 16, -16..gh + 16);
+            let case = format!("seed {seed}, margins {margins:?}");
+            assert_same_bounds(&carried, &fresh, depth, windows, &case);
         }
     }
 
