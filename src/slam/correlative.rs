@@ -224,6 +224,9 @@ impl CorrelativeMatcher {
                 dx += top;
             }
         }
+        // A root that fits below the minimum, or scores nothing, would be dropped when popped:
+        // dropped before the sort instead (a wide search's roots are thousands).
+        roots.retain(|c| c.score > 0.0 && c.fit >= self.options.min_score as f32);
         // Lowest first, so the best is popped first.
         roots.sort_by(|a, b| a.score.total_cmp(&b.score));
         stack.extend(roots.into_iter().map(|c| (depth, c)));
