@@ -368,14 +368,10 @@ impl LikelihoodField {
     /// quarters, cells past the field's edge reading 0 (what a stamp-maintained pyramid holds:
     /// values only rose from 0 there).
     fn pool_levels(&mut self) {
-        // A pair of cells' larger value; a cell past the edge (a short last pair) reads 0.
-        fn pooled(pair: &[f32]) -> f32 {
-            match *pair {
-                [a, b] => a.max(b),
-                [a] => a.max(0.0),
-                _ => unreachable!("pairs of one or two cells"),
-            }
-        }
+        // The larger of each pair of rows first, then of each pair of cells in it: two passes
+        // that vectorise, where taking the four cells of each block at once did not (it was an
+        // eighth of Edmonton's instructions). The same maxima, in another order.
+        let mut pair = Vec::new();
         for k in 1..self.levels.len() {
             let (lower, upper) = self.levels.split_at_mut(k);
             let below = &lower[k - 1];
@@ -389,14 +385,15 @@ impl LikelihoodField {
                 // Level k has half as many rows as level k − 1, rounded up: each row pools a pair
                 // of rows, the last maybe one, with 0 for the row past the edge.
                 let first = rows.next().expect("a row below each pooled row");
+                pair.clear();
                 match rows.next() {
-                    Some(second) => values.extend(
-                        first
-                            .chunks(2)
-                            .zip(second.chunks(2))
-                            .map(|(a, b)| pooled(a).max(pooled(b))),
-                    ),
-                    None => values.extend(first.chunks(2).map(|a| pooled(a).max(0.0))),
+                    Some(second) => pair.extend(first.iter().zip(second).map(|(a, b)| a.max(*b))),
+                    None => pair.extend(first.iter().map(|a| a.max(0.0))),
+                }
+                values.extend(pair.chunks_exact(2).map(|p| p[0].max(p[1])));
+                // A cell past the edge (a short last pair) reads 0.
+                if pair.len() % 2 == 1 {
+                    values.push(pair[pair.len() - 1].max(0.0));
                 }
             }
             debug_assert_eq!(values.len(), level.width * level.height);
