@@ -758,55 +758,62 @@ mod tests {
         walls.iter().filter(|&&(c, r)| near_wall(c, r)).count() as f64 / walls.len() as f64
     }
 
-    #[test]
-    fn a_drifted_lap_closes_and_its_map_gets_better() {
+    /// How one drifted lap of the ring came out, alone and with a back end.
+    struct Lap {
+        drift_deg: f64,
+        ate_before: f64,
+        ate_after: f64,
+        walls_before: f64,
+        walls_after: f64,
+        stats: BackEndStats,
+    }
+
+    /// 1.3 laps of the ring at three drifts, each closed by a back end with `options`.
+    fn drifted_laps(options: LoopClosureOptions) -> Vec<Lap> {
         let world = ring();
         let truth = lap_poses(1.3);
-        for drift_deg in [0.03f64, -0.05, 0.07] {
-            let (drifted, optimised, back_end) = drifted_and_closed(
-                &world,
-                &truth,
-                drift_deg.to_radians(),
-                LoopClosureOptions::default(),
-            );
-            let (before, after) = (
-                rmse(drifted.iter().copied(), &truth),
-                rmse(optimised.iter().copied(), &truth),
-            );
-            let stats = back_end.stats();
+        [0.03f64, -0.05, 0.07]
+            .into_iter()
+            .map(|drift_deg| {
+                let (drifted, optimised, back_end) =
+                    drifted_and_closed(&world, &truth, drift_deg.to_radians(), options);
+                Lap {
+                    drift_deg,
+                    ate_before: rmse(drifted.iter().copied(), &truth),
+                    ate_after: rmse(optimised.iter().copied(), &truth),
+                    walls_before: wall_precision(&back_end, &drifted, &world),
+                    walls_after: wall_precision(&back_end, &optimised, &world),
+                    stats: back_end.stats(),
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_drifted_lap_closes_and_its_map_gets_better() {
+        for lap in drifted_laps(LoopClosureOptions::default()) {
+            let (drift_deg, before, after, stats) =
+                (lap.drift_deg, lap.ate_before, lap.ate_after, &lap.stats);
             assert!(stats.closures_accepted >= 3, "{drift_deg}°: {stats:?}");
             assert!(before > 0.5, "{drift_deg}°: the drift is {before} m");
             assert!(
                 after < before / 4.0,
                 "{drift_deg}°: ATE {before} m → {after} m ({stats:?})"
             );
-            let (map_before, map_after) = (
-                wall_precision(&back_end, &drifted, &world),
-                wall_precision(&back_end, &optimised, &world),
-            );
             assert!(
-                map_after > map_before + 0.2,
-                "{drift_deg}°: walls within a cell of the truth {map_before} → {map_after}"
+                lap.walls_after > lap.walls_before + 0.2,
+                "{drift_deg}°: walls within a cell of the truth {} → {}",
+                lap.walls_before,
+                lap.walls_after
             );
         }
     }
 
     #[test]
     fn the_simulators_back_end_closes_a_drifted_lap_once_two_submaps_agree() {
-        let world = ring();
-        let truth = lap_poses(1.3);
-        for drift_deg in [0.03f64, -0.05, 0.07] {
-            let (drifted, optimised, back_end) = drifted_and_closed(
-                &world,
-                &truth,
-                drift_deg.to_radians(),
-                LoopClosureOptions::for_simulator(),
-            );
-            let (before, after) = (
-                rmse(drifted.iter().copied(), &truth),
-                rmse(optimised.iter().copied(), &truth),
-            );
-            let stats = back_end.stats();
+        for lap in drifted_laps(LoopClosureOptions::for_simulator()) {
+            let (drift_deg, before, after, stats) =
+                (lap.drift_deg, lap.ate_before, lap.ate_after, &lap.stats);
             // The return asks for a large correction: its closures wait, and enter once the
             // lap's first two submaps agree on where the robot is.
             assert!(
@@ -818,8 +825,7 @@ mod tests {
                 "{drift_deg}°: ATE {before} m → {after} m ({stats:?})"
             );
             assert!(
-                wall_precision(&back_end, &optimised, &world)
-                    > wall_precision(&back_end, &drifted, &world) + 0.1,
+                lap.walls_after > lap.walls_before + 0.1,
                 "{drift_deg}°: {stats:?}"
             );
         }
