@@ -9,7 +9,6 @@
 use crate::pose::Pose2;
 use nalgebra::Point2;
 use serde::Serialize;
-use std::collections::HashMap;
 
 /// What counts as another pass and as agreeing.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -76,37 +75,15 @@ pub fn cross_pass_consistency(
                 .map(move |p| (pose * p, t))
         })
         .collect();
-    let cell_of = |p: &Point2<f64>| {
-        (
-            (p.x / options.radius_m).floor() as i64,
-            (p.y / options.radius_m).floor() as i64,
-        )
-    };
-    let mut cells: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
-    for (i, (p, _)) in placed.iter().enumerate() {
-        cells.entry(cell_of(p)).or_default().push(i);
-    }
-    let mut nearest: Vec<f64> = placed
+    let grid = CellGrid::new(&placed, options.radius_m);
+    let nearest: Vec<f64> = placed
         .iter()
-        .filter_map(|(p, t)| {
-            let (cx, cy) = cell_of(p);
-            let mut best = options.radius_m;
-            for dx in -1..=1 {
-                for dy in -1..=1 {
-                    let Some(members) = cells.get(&(cx + dx, cy + dy)) else {
-                        continue;
-                    };
-                    for &j in members {
-                        let (q, u) = &placed[j];
-                        if (t - u).abs() >= options.min_travel_apart_m {
-                            best = best.min((p - q).norm());
-                        }
-                    }
-                }
-            }
+        .filter_map(|&(p, t)| {
+            let best = grid.nearest(&placed, p, |u| (t - u).abs() >= options.min_travel_apart_m);
             (best < options.radius_m).then_some(best)
         })
         .collect();
+    let mut nearest = nearest;
     if nearest.is_empty() {
         return None;
     }
@@ -117,6 +94,120 @@ pub fn cross_pass_consistency(
         mean_m: nearest.iter().sum::<f64>() / nearest.len() as f64,
         median_m: nearest[nearest.len() / 2],
     })
+}
+
+/// Cells of this many a radius a side: the nearest other pass's return is usually a centimetre
+/// or two away, and the search stops at the first ring of cells farther than that. With cells
+/// of one radius and their eight neighbours all searched, it was 13 % of `mrmap slam`'s
+/// instructions on Intel, whose walls are seen again and again.
+const CELLS_PER_RADIUS: usize = 4;
+/// Cells at most in the grid, about (a log that spans kilometres gets coarser cells).
+const MAX_CELLS: usize = 1 << 22;
+
+/// The returns sorted into square cells over their bounding box (compressed rows: the returns
+/// of cell c are `order[start[c]..start[c + 1]]`).
+struct CellGrid {
+    radius: f64,
+    side: f64,
+    /// Cells the radius spans: the rings searched at most.
+    reach: i64,
+    origin: (f64, f64),
+    width: i64,
+    height: i64,
+    start: Vec<u32>,
+    order: Vec<u32>,
+}
+
+impl CellGrid {
+    fn new(placed: &[(Point2<f64>, f64)], radius: f64) -> Self {
+        let (mut lo, mut hi) = (
+            (f64::INFINITY, f64::INFINITY),
+            (f64::NEG_INFINITY, f64::NEG_INFINITY),
+        );
+        for (p, _) in placed {
+            lo = (lo.0.min(p.x), lo.1.min(p.y));
+            hi = (hi.0.max(p.x), hi.1.max(p.y));
+        }
+        if placed.is_empty() {
+            (lo, hi) = ((0.0, 0.0), (0.0, 0.0));
+        }
+        let (span_x, span_y) = (hi.0 - lo.0, hi.1 - lo.1);
+        let side =
+            (radius / CELLS_PER_RADIUS as f64).max((span_x * span_y / MAX_CELLS as f64).sqrt());
+        let width = (span_x / side).floor() as usize + 1;
+        let height = (span_y / side).floor() as usize + 1;
+        // Every return within the radius lies within this many cells on each axis.
+        let reach = ((radius / side).ceil() as i64).max(1);
+        let cell_of = |p: &Point2<f64>| {
+            let c = (((p.x - lo.0) / side).floor() as usize).min(width - 1);
+            let r = (((p.y - lo.1) / side).floor() as usize).min(height - 1);
+            r * width + c
+        };
+        let mut start = vec![0u32; width * height + 1];
+        for (p, _) in placed {
+            start[cell_of(p) + 1] += 1;
+        }
+        for c in 0..width * height {
+            start[c + 1] += start[c];
+        }
+        let mut next = start.clone();
+        let mut order = vec![0u32; placed.len()];
+        for (i, (p, _)) in placed.iter().enumerate() {
+            let c = cell_of(p);
+            order[next[c] as usize] = i as u32;
+            next[c] += 1;
+        }
+        Self {
+            radius,
+            side,
+            reach,
+            origin: lo,
+            width: width as i64,
+            height: height as i64,
+            start,
+            order,
+        }
+    }
+
+    /// The distance from `p` to the nearest return whose travel `counts`, or the radius when none
+    /// lies nearer. Rings of cells are searched outwards until the next ring lies no nearer than
+    /// the best so far: the returns it leaves could not have lowered the minimum.
+    fn nearest(
+        &self,
+        placed: &[(Point2<f64>, f64)],
+        p: Point2<f64>,
+        counts: impl Fn(f64) -> bool,
+    ) -> f64 {
+        let col = (((p.x - self.origin.0) / self.side).floor() as i64).min(self.width - 1);
+        let row = (((p.y - self.origin.1) / self.side).floor() as i64).min(self.height - 1);
+        let mut best = self.radius;
+        for ring in 0..=self.reach {
+            // A return in ring k lies at least k − 1 cells from p, which lies in ring 0's cell.
+            if ring > 0 && (ring - 1) as f64 * self.side >= best {
+                break;
+            }
+            for r in (row - ring).max(0)..=(row + ring).min(self.height - 1) {
+                let edge = r == row - ring || r == row + ring;
+                let step = if edge { 1 } else { (2 * ring).max(1) };
+                let mut c = col - ring;
+                while c <= col + ring {
+                    if (0..self.width).contains(&c) {
+                        let cell = (r * self.width + c) as usize;
+                        let members =
+                            &self.order[self.start[cell] as usize..self.start[cell + 1] as usize];
+                        for &j in members {
+                            let (q, u) = &placed[j as usize];
+                            if counts(*u) {
+                                best = best.min((p - q).norm());
+                            }
+                        }
+                    }
+                    c += step;
+                }
+            }
+        }
+        best
+    }
 }
 
 #[cfg(test)]
@@ -188,6 +279,44 @@ mod tests {
                 "{wrong:?} against {right:?}"
             );
             assert!(wrong.median_m > right.median_m);
+        }
+    }
+
+    #[test]
+    fn the_cell_search_finds_every_nearest_return_that_a_search_of_all_pairs_finds() {
+        // Clusters of returns (walls seen from several passes) and scattered ones, over spans
+        // from a room to one wide enough (20 km) that the grid has to take cells larger than
+        // the radius.
+        for (seed, span) in [(1, 4.0), (2, 40.0), (3, 0.0), (4, 2.0e4), (5, 1.0)] {
+            let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+            let mut placed = Vec::new();
+            for _ in 0..60 {
+                let centre =
+                    Point2::new(rng.random_range(0.0..=span), rng.random_range(0.0..=span));
+                for _ in 0..rng.random_range(1..40) {
+                    let p = centre
+                        + nalgebra::Vector2::new(
+                            rng.random_range(-0.3..0.3),
+                            rng.random_range(-0.3..0.3),
+                        );
+                    placed.push((p, rng.random_range(0.0..100.0)));
+                }
+            }
+            let radius = 0.25;
+            let counts = |t: f64, u: f64| (t - u).abs() >= 30.0;
+            let grid = CellGrid::new(&placed, radius);
+            for &(p, t) in &placed {
+                let all_pairs = placed
+                    .iter()
+                    .filter(|(_, u)| counts(t, *u))
+                    .map(|(q, _)| (p - q).norm())
+                    .fold(radius, f64::min);
+                assert_eq!(
+                    grid.nearest(&placed, p, |u| counts(t, u)),
+                    all_pairs,
+                    "seed {seed}"
+                );
+            }
         }
     }
 
