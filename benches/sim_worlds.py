@@ -8,6 +8,9 @@ Runs `mrmap run` on each scenario (default: every `worlds/*.toml`) at each seed,
 `report.json` in DIR (a run already there is read, not run again), and prints per scenario:
 - per robot, its ATE (mean and worst over the seeds), its mean heading error, and its own map's
   occupied F1 at one cell (mean and worst);
+- the pairs the exchange aligned, and how far their transforms lie from the truth (rotation and
+  translation, mean and worst): a map turned by a few tenths of a degree barely moves an ATE but
+  costs the global map's F1;
 - the global map's occupied F1 at one cell (mean and worst), and at how many seeds it reaches
   0.96.
 One seed says little: on classroom-three the global F1 ranges 0.947-0.971 over seeds 1-6, and
@@ -67,6 +70,19 @@ def summary(name, reports):
         lines.append(
             f"  {robot:10} {ate}, own map F1 mean {statistics.mean(own):.3f} worst {min(own):.3f}"
         )
+    merges = [m for r in reports for m in r.get("merges", [])]
+    aligned = [m for m in merges if m.get("rotation_error_deg") is not None]
+    if merges:
+        line = f"  merges     {len(aligned)} of {len(merges)} pairs aligned"
+        if aligned:
+            rotation = [m["rotation_error_deg"] for m in aligned]
+            translation = [m["translation_error_m"] for m in aligned]
+            line += (
+                f", rotation error mean {statistics.mean(rotation):.3f} worst {max(rotation):.3f}"
+                f" deg, translation mean {statistics.mean(translation):.4f}"
+                f" worst {max(translation):.4f} m"
+            )
+        lines.append(line)
     globals_ = [f1(r["global"]["map"]) for r in reports if r.get("global")]
     if globals_:
         reached = sum(g >= 0.96 for g in globals_)
