@@ -76,14 +76,13 @@ pub fn cross_pass_consistency(
         })
         .collect();
     let grid = CellGrid::new(&placed, options.radius_m);
-    let nearest: Vec<f64> = placed
+    let mut nearest: Vec<f64> = placed
         .iter()
         .filter_map(|&(p, t)| {
             let best = grid.nearest(&placed, p, |u| (t - u).abs() >= options.min_travel_apart_m);
             (best < options.radius_m).then_some(best)
         })
         .collect();
-    let mut nearest = nearest;
     if nearest.is_empty() {
         return None;
     }
@@ -138,35 +137,42 @@ impl CellGrid {
         let height = (span_y / side).floor() as usize + 1;
         // Every return within the radius lies within this many cells on each axis.
         let reach = ((radius / side).ceil() as i64).max(1);
-        let cell_of = |p: &Point2<f64>| {
-            let c = (((p.x - lo.0) / side).floor() as usize).min(width - 1);
-            let r = (((p.y - lo.1) / side).floor() as usize).min(height - 1);
-            r * width + c
-        };
-        let mut start = vec![0u32; width * height + 1];
-        for (p, _) in placed {
-            start[cell_of(p) + 1] += 1;
-        }
-        for c in 0..width * height {
-            start[c + 1] += start[c];
-        }
-        let mut next = start.clone();
-        let mut order = vec![0u32; placed.len()];
-        for (i, (p, _)) in placed.iter().enumerate() {
-            let c = cell_of(p);
-            order[next[c] as usize] = i as u32;
-            next[c] += 1;
-        }
-        Self {
+        let mut grid = Self {
             radius,
             side,
             reach,
             origin: lo,
             width: width as i64,
             height: height as i64,
-            start,
-            order,
+            start: vec![0; width * height + 1],
+            order: vec![0; placed.len()],
+        };
+        let cells: Vec<usize> = placed
+            .iter()
+            .map(|(p, _)| {
+                let (c, r) = grid.cell_of(p);
+                (r * grid.width + c) as usize
+            })
+            .collect();
+        for &c in &cells {
+            grid.start[c + 1] += 1;
         }
+        for c in 0..width * height {
+            grid.start[c + 1] += grid.start[c];
+        }
+        let mut next = grid.start.clone();
+        for (i, &c) in cells.iter().enumerate() {
+            grid.order[next[c] as usize] = i as u32;
+            next[c] += 1;
+        }
+        grid
+    }
+
+    /// The cell (column, row) holding `p`; the bounding box's far edges fall in the last cells.
+    fn cell_of(&self, p: &Point2<f64>) -> (i64, i64) {
+        let col = ((p.x - self.origin.0) / self.side).floor() as i64;
+        let row = ((p.y - self.origin.1) / self.side).floor() as i64;
+        (col.min(self.width - 1), row.min(self.height - 1))
     }
 
     /// The distance from `p` to the nearest return whose travel `counts`, or the radius when none
@@ -178,8 +184,7 @@ impl CellGrid {
         p: Point2<f64>,
         counts: impl Fn(f64) -> bool,
     ) -> f64 {
-        let col = (((p.x - self.origin.0) / self.side).floor() as i64).min(self.width - 1);
-        let row = (((p.y - self.origin.1) / self.side).floor() as i64).min(self.height - 1);
+        let (col, row) = self.cell_of(&p);
         let mut best = self.radius;
         for ring in 0..=self.reach {
             // A return in ring k lies at least k − 1 cells from p, which lies in ring 0's cell.
