@@ -41,7 +41,8 @@ def run(mrmap, world, seed, out):
             [mrmap, "run", world, "--seed", str(seed), "--quiet", "--out", out],
             check=True,
             stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
         )
     with open(report) as f:
         return json.load(f)
@@ -121,7 +122,12 @@ def main():
                 try:
                     reports.append(jobs[(name, seed)].result())
                 except subprocess.CalledProcessError as e:
-                    print(f"{name} seed {seed}: mrmap failed ({e.returncode})", file=sys.stderr)
+                    why = (e.stderr or "").strip().splitlines()
+                    print(
+                        f"{name} seed {seed}: mrmap failed ({e.returncode})"
+                        + (f": {why[-1]}" if why else ""),
+                        file=sys.stderr,
+                    )
                     failed = True
             if reports:
                 print(summary(name, reports))
