@@ -740,20 +740,24 @@ fn building(
     bent: bool,
     doubled: bool,
 ) -> OccupancyGrid {
-    building_with(frame, sees, bent, doubled, |_, _| false)
+    building_with(frame, sees, bent, doubled, |_, _| false, THIN_WALL_M)
 }
 
+/// Half the width of [`building`]'s walls (m): a wall one cell of 5 cm thick.
+const THIN_WALL_M: f64 = 0.026;
+
 /// [`building`] with the walls where `extra` says (in the building's frame) added: furniture
-/// or a shut door that one map saw and the other did not.
+/// or a shut door that one map saw and the other did not; walls occupied within `half_wall_m`.
 fn building_with(
     frame: Pose2,
     sees: impl Fn(f64, f64) -> bool,
     bent: bool,
     doubled: bool,
     extra: impl Fn(f64, f64) -> bool,
+    half_wall_m: f64,
 ) -> OccupancyGrid {
     use mrmap::grid::CellState::{Free, Occupied, Unknown};
-    let on = |v: f64, at: f64| (v - at).abs() < 0.026;
+    let on = |v: f64, at: f64| (v - at).abs() < half_wall_m;
     let wall = |x: f64, y: f64| {
         let (x, y) = if bent && x > 6.0 {
             (x, y + 0.15)
@@ -873,6 +877,7 @@ fn contradictions_confined_to_one_region_do_not_veto_a_right_transform() {
         false,
         false,
         |x, y| on(y, 7.4) && (3.5..7.5).contains(&x),
+        THIN_WALL_M,
     );
     let al = align(&a, &confined, &AlignOptions::default(), None);
     assert_eq!(al.status, AlignStatus::Aligned, "{}", al.reason);
@@ -891,6 +896,7 @@ fn contradictions_confined_to_one_region_do_not_veto_a_right_transform() {
                 .iter()
                 .any(|&(x0, y0)| on(y, y0) && (x0..x0 + 1.0).contains(&x))
         },
+        THIN_WALL_M,
     );
     let al = align(&a, &spread, &AlignOptions::default(), None);
     assert_ne!(
@@ -912,6 +918,49 @@ fn contradictions_confined_to_one_region_do_not_veto_a_right_transform() {
         s.disputed_share,
         c.disputed_share
     );
+}
+
+/// One SLAM run draws every wall three cells thick, the other one: the cells beside each thin
+/// wall disagree with the thin map's free space, cell for cell, as a wall in the open would,
+/// though every wall matches within a cell. Counted as the walls are, they agree.
+#[test]
+fn walls_one_run_drew_thicker_do_not_veto_a_right_transform() {
+    let fa = pose(-0.5, 0.0, 0.0);
+    let fb = pose(3.0, 0.5, 0.0) * pose(0.0, 0.0, 0.4) * pose(0.0, -1.0, 0.0);
+    let truth = fa.inverse() * fb;
+    // Shelving in the middle room, as real buildings are cluttered: more wall per floor area.
+    let shelves = |x: f64, y: f64, half: f64| {
+        let on = |v: f64, at: f64| (v - at).abs() < half;
+        [0.7, 1.3, 2.1, 2.8, 3.4].iter().any(|&y0| on(y, y0)) && (4.5..7.5).contains(&x)
+            || [5.2, 6.6].iter().any(|&x0| on(x, x0)) && (5.0..7.5).contains(&y)
+    };
+    let a = building_with(
+        fa,
+        |x, _| x < 7.0,
+        false,
+        false,
+        |x, y| shelves(x, y, THIN_WALL_M),
+        THIN_WALL_M,
+    );
+    let thick = building_with(
+        fb,
+        |x, _| x > 3.0,
+        false,
+        false,
+        |x, y| shelves(x, y, 0.076),
+        0.076,
+    );
+    let judged = mrmap::merge::align::refine_at(&a, &thick, &AlignOptions::default(), &truth)
+        .expect("both maps have walls");
+    let exact = mrmap::merge::verify::Verifier::new(&a, &thick).drift_tolerant_evidence(&truth);
+    assert!(
+        exact.agreement.acceptance() < AlignOptions::default().min_acceptance,
+        "{exact:?}"
+    );
+    assert!(exact.acceptance_beside_walls() > 0.98, "{exact:?}");
+    assert!(judged.valid && judged.beside_walls, "{judged:?}");
+    assert!(judged.contradicting_wall_m < 1.0, "{judged:?}");
+    assert_recovered(&a, &thick, &truth, "walls drawn thicker by one run");
 }
 
 /// Four views of the classroom, each prepared once and aligned with every other (and each pair

@@ -130,6 +130,9 @@ pub struct Hypothesis {
     pub disputed_share: f64,
     /// Whether the verdict rests on the undisputed tiles alone (see [`super::verify`]).
     pub regional: bool,
+    /// Whether the verdict counted the cells where one map's wall lies beside the other's as
+    /// agreeing (`acceptance` is then that count's; see [`verify`]).
+    pub beside_walls: bool,
     /// Mean likelihood-field value of B's walls on A's finest field (what refinement maximised).
     pub fit: f64,
     /// What the search that proposed it scored its start: the mean coarse-field value of B's
@@ -164,8 +167,10 @@ impl Hypothesis {
         // like for the other's either. On the real-map benchmark the whole pose lay nearer the
         // corrected poses each time they differed (fhw, seeds 1, 2 and 5: 0.19 m RMS against
         // 0.41 m, 0.24 against 0.38, 0.19 against 0.36), the regional one having the better fit.
-        if mine_valid && theirs_valid && self.regional != other.regional {
-            return !self.regional;
+        // The same holds of a pose that passes only with walls beside walls counted as agreeing.
+        let lenient = |h: &Hypothesis| h.regional || h.beside_walls;
+        if mine_valid && theirs_valid && lenient(self) != lenient(other) {
+            return !lenient(self);
         }
         if mine_valid && mine >= SCORE_DOMINANCE * theirs && mine > theirs {
             return true;
@@ -1056,9 +1061,9 @@ fn keep_best_fit<T>(ranked: &mut [(bool, f64, T, f64)], keep: usize) {
 fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hypothesis {
     let rigid = verifier.evidence(transform);
     let constraint_m = verifier.constraint_m(transform);
-    let passes = |e: &super::verify::Evidence, min_score_m: f64| {
+    let passes = |e: &super::verify::Evidence, acceptance: f64, min_score_m: f64| {
         let score = e.net_wall_m().max(0.0);
-        let valid = e.agreement.acceptance() >= options.min_acceptance
+        let valid = acceptance >= options.min_acceptance
             && e.wall_match() >= options.min_wall_match
             && e.overlap_m2() >= options.min_overlap_m2
             && e.matched_wall_m() >= options.min_matched_wall_m
@@ -1066,7 +1071,8 @@ fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hyp
             && constraint_m >= options.min_constraint_m;
         (valid, score)
     };
-    let (rigid_valid, rigid_score) = passes(&rigid, options.min_score_m);
+    let (rigid_valid, rigid_score) =
+        passes(&rigid, rigid.agreement.acceptance(), options.min_score_m);
     // The tolerant count is paid for only where a verdict may read it: a hypothesis that passes
     // rigidly makes the verdict rigid, and one whose cells disagree wholesale is no drift.
     // Elsewhere the tolerant figures are the rigid ones.
@@ -1075,30 +1081,48 @@ fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hyp
     let tolerant = (!rigid_valid && !hopeless && options.drift != DriftTolerance::RIGID)
         .then(|| verifier.drift_tolerant_from(rigid, transform));
     let e = tolerant.unwrap_or(rigid);
-    let mut regional = false;
+    let mut acceptance = e.agreement.acceptance();
+    let (mut regional, mut beside_walls) = (false, false);
     let (valid, score) = match tolerant {
         // The tolerance is freedom to explain disagreement away: a verdict that rests on it
         // must rest on more shared wall.
-        Some(t) => match passes(&t, TOLERANT_SCORE_FACTOR * options.min_score_m) {
+        Some(t) => match passes(&t, acceptance, TOLERANT_SCORE_FACTOR * options.min_score_m) {
             (true, score) => (true, score),
-            // Contradictions confined to a few tiles (a door open in one run and shut in the
-            // other, a corner one SLAM run bent) veto those tiles, not the transform: the rest
-            // must then hold even more wall, and the disputed tiles stay a small share.
-            refused if t.disputed_share() <= MAX_DISPUTED_SHARE => {
-                match passes(&t.undisputed(), REGIONAL_SCORE_FACTOR * options.min_score_m) {
-                    (true, score) => {
+            refused => {
+                // Contradictions confined to a few tiles (a door open in one run and shut in the
+                // other, a corner one SLAM run bent) veto those tiles, not the transform: the
+                // rest must then hold even more wall, and the disputed tiles stay a small share.
+                let by_region = (t.disputed_share() <= MAX_DISPUTED_SHARE).then(|| {
+                    passes(
+                        &t.undisputed(),
+                        acceptance,
+                        REGIONAL_SCORE_FACTOR * options.min_score_m,
+                    )
+                });
+                // Two runs draw one wall a cell apart, or one draws it thicker, and each such
+                // cell disagrees with the other map's free space as much as a wall in the open
+                // would (real pairs whose walls all match within a cell: acceptance 0.92–0.95).
+                // Counted as the walls are, within their tolerance, those cells agree; that is
+                // more freedom still, so the verdict asks as much wall as a regional one.
+                let relaxed = t.acceptance_beside_walls();
+                match by_region {
+                    Some((true, score)) => {
                         regional = true;
                         (true, score)
                     }
-                    _ => refused,
+                    _ => match passes(&t, relaxed, REGIONAL_SCORE_FACTOR * options.min_score_m) {
+                        (true, score) => {
+                            (beside_walls, acceptance) = (true, relaxed);
+                            (true, score)
+                        }
+                        _ => refused,
+                    },
                 }
             }
-            refused => refused,
         },
         None => (rigid_valid, rigid_score),
     };
     let (matched_wall_m, contradicting_wall_m) = (e.matched_wall_m(), e.contradicting_wall_m());
-    let acceptance = e.agreement.acceptance();
     let wall_match = e.wall_match();
     let overlap_m2 = e.overlap_m2();
     let (x, y, theta) = xy_theta(transform);
@@ -1120,6 +1144,7 @@ fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hyp
         rigid_valid,
         disputed_share: tolerant.map_or(0.0, |t| t.disputed_share()),
         regional,
+        beside_walls,
         fit: 0.0,
         search_fit: 0.0,
     }
@@ -1240,6 +1265,7 @@ mod tests {
             rigid_valid: false,
             disputed_share: 0.0,
             regional: false,
+            beside_walls: false,
             fit,
             search_fit: 0.0,
         };
@@ -1277,6 +1303,7 @@ mod tests {
             rigid_valid: false,
             disputed_share: 0.013,
             regional: false,
+            beside_walls: false,
             fit: 0.2955,
             search_fit: 0.0,
         };
@@ -1300,6 +1327,15 @@ mod tests {
             ..by_region
         };
         assert!(whole.supersedes(&twice));
+        // Nor does a pose that passes only with walls beside walls counted as agreeing.
+        let beside = Hypothesis {
+            regional: false,
+            beside_walls: true,
+            fit: 0.33,
+            ..by_region
+        };
+        assert!(whole.supersedes(&beside));
+        assert!(!beside.supersedes(&whole));
         // A refused pose gains nothing from being whole.
         let refused = Hypothesis {
             valid: false,
@@ -1337,6 +1373,7 @@ mod tests {
             rigid_valid: true,
             disputed_share: 0.0,
             regional: false,
+            beside_walls: false,
             fit: 0.47,
             search_fit: 0.0,
         };

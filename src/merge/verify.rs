@@ -62,6 +62,10 @@ pub struct Evidence {
     pub disputed_matched: usize,
     /// Of the contradicting wall cells (both directions), those in disputed tiles.
     pub disputed_in_free: usize,
+    /// Of the cells that disagree, those where one map's wall lies on the other's free space
+    /// beside the other's own wall (within the walls' match tolerance): one wall drawn a cell
+    /// apart, or thicker, by the two runs (0 in rigid evidence).
+    pub beside_walls: usize,
 }
 
 impl Evidence {
@@ -117,6 +121,16 @@ impl Evidence {
             0.0
         } else {
             (self.disputed_matched + self.disputed_in_free) as f64 / all as f64
+        }
+    }
+
+    /// The acceptance index with the cells of [`Self::beside_walls`] counted as agreeing.
+    pub fn acceptance_beside_walls(&self) -> f64 {
+        let n = self.agreement.overlap();
+        if n == 0 {
+            0.0
+        } else {
+            (self.agreement.agree + self.beside_walls) as f64 / n as f64
         }
     }
 
@@ -525,11 +539,13 @@ impl<'a> Verifier<'a> {
                 self.shifts[k_best]
             })
             .collect();
-        // The cells under the chosen shifts: agreement, as Birk & Carpin count it.
+        // The cells under the chosen shifts: agreement, as Birk & Carpin count it, and of the
+        // cells that disagree those where the walls agree within their tolerance.
         let mut agreement = Agreement {
             agree: 0,
             disagree: 0,
         };
+        let mut beside_walls = 0usize;
         for cell in &self.b_known {
             let Some((x0, y0)) = landing(cell.col, cell.row) else {
                 continue;
@@ -539,13 +555,23 @@ impl<'a> Verifier<'a> {
             if !inside_a(x, y) {
                 continue;
             }
-            match self.a_states[(y * wa + x) as usize] {
-                CellState::Unknown => {}
-                sa if sa == cell.state => agreement.agree += 1,
-                _ => agreement.disagree += 1,
+            let ia = (y * wa + x) as usize;
+            match (self.a_states[ia], cell.state) {
+                (CellState::Unknown, _) => {}
+                (sa, sb) if sa == sb => agreement.agree += 1,
+                (sa, sb) => {
+                    agreement.disagree += 1;
+                    let beside = match (sa, sb) {
+                        (CellState::Free, CellState::Occupied) => self.near_a_wall[ia],
+                        (CellState::Occupied, CellState::Free) => decode_evidence(cell.code).1,
+                        _ => false,
+                    };
+                    beside_walls += usize::from(beside);
+                }
             }
         }
         e.agreement = agreement;
+        e.beside_walls = beside_walls;
         // The walls under the chosen shifts; a wall in the other's free space that lies next to
         // one of its own map's matched walls is that wall seen twice (a doubled wall), not a
         // contradiction.
@@ -640,6 +666,7 @@ impl<'a> Verifier<'a> {
             resolution: self.a.geometry().resolution(),
             disputed_matched: 0,
             disputed_in_free: 0,
+            beside_walls: 0,
         };
         use CellState::{Free, Occupied, Unknown};
         let map = CellMap::new(self.a.geometry(), self.b.geometry(), b_in_a);
