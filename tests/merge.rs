@@ -963,6 +963,26 @@ fn walls_one_run_drew_thicker_do_not_veto_a_right_transform() {
     assert_recovered(&a, &thick, &truth, "walls drawn thicker by one run");
 }
 
+/// The synthetic harness's hospital pair of seed 11 (20–40 %, the second view at twice the
+/// cells): the coarse field's optimum lay 2.4° off a start that passes rigidly, and with walls
+/// beside walls counted as agreeing it passed too; the refinement must keep the stricter pass.
+#[test]
+fn a_far_optimum_that_passes_only_beside_walls_does_not_replace_a_start_that_passes_rigidly() {
+    use mrmap::merge::evaluation::{Outcome, cases, run_case, standard_sources};
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/maps");
+    if !data.is_dir() {
+        eprintln!("shared data missing: skipped");
+        return;
+    }
+    // The harness's defaults: three pairs per source, band and scale, eight different places.
+    let all = cases(&standard_sources(Some(&data)), 3, 8, 11);
+    let case = &all[100];
+    assert_eq!(case.label, "hospital");
+    assert!((0.2..0.4).contains(&case.overlap), "{}", case.overlap);
+    let result = run_case(case, &AlignOptions::default());
+    assert_eq!(result.outcome, Outcome::Success, "{result:#?}");
+}
+
 /// Four views of the classroom, each prepared once and aligned with every other (and each pair
 /// again near its answer, as the exchange re-estimates a valid pair), in both orders of the
 /// pairs: the same verdicts and transforms, bit for bit, as each pair prepared on its own.

@@ -962,7 +962,10 @@ impl<'a> Pair<'a> {
     /// spectra's peaks can be a few degrees off the rotation of a small overlap), then
     /// [`Self::settled`] from its optimum. That optimum can also lie a few degrees from a right
     /// start (hollow double walls in a small overlap); when it moved that far and does not pass,
-    /// the start itself is settled too, and the better kept.
+    /// the start itself is settled too, and the better kept. A pass that needed walls beside
+    /// walls counted as agreeing is no pass here: a pose 2° off a right start leaves every wall
+    /// a cell from its copy, which that count forgives (the synthetic harness's hospital, seed
+    /// 11: 2.4° off, where the start passed rigidly).
     fn refine(&self, start: &Pose2) -> Hypothesis {
         let widened = matcher(2.0 * self.coarse, COARSE_LOCAL_BINS * BIN)
             .best_match(&self.field_coarse, &self.search_c, start, &NO_PRIOR)
@@ -972,15 +975,16 @@ impl<'a> Pair<'a> {
         let (x1, y1, t1) = xy_theta(&widened);
         let moved = angle_distance(t0, t1) > FAR_TURN_BINS * BIN
             || (x1 - x0).hypot(y1 - y0) > FAR_SHIFT_CELLS * self.coarse;
-        if h.valid || !moved {
+        if (h.valid && !h.beside_walls) || !moved {
             return h;
         }
         let unmoved = self.settled(start);
-        if (unmoved.valid, unmoved.score) > (h.valid, h.score) {
-            unmoved
+        let better = if h.valid {
+            unmoved.supersedes(&h)
         } else {
-            h
-        }
+            (unmoved.valid, unmoved.score) > (h.valid, h.score)
+        };
+        if better { unmoved } else { h }
     }
 
     /// The hypothesis settled from `start`: a narrow search on the fine field, Gauss–Newton
