@@ -1088,43 +1088,40 @@ fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hyp
     let mut acceptance = e.agreement.acceptance();
     let (mut regional, mut beside_walls) = (false, false);
     let (valid, score) = match tolerant {
+        None => (rigid_valid, rigid_score),
         // The tolerance is freedom to explain disagreement away: a verdict that rests on it
         // must rest on more shared wall.
-        Some(t) => match passes(&t, acceptance, TOLERANT_SCORE_FACTOR * options.min_score_m) {
-            (true, score) => (true, score),
-            refused => {
-                // Contradictions confined to a few tiles (a door open in one run and shut in the
-                // other, a corner one SLAM run bent) veto those tiles, not the transform: the
-                // rest must then hold even more wall, and the disputed tiles stay a small share.
-                let by_region = (t.disputed_share() <= MAX_DISPUTED_SHARE).then(|| {
-                    passes(
-                        &t.undisputed(),
-                        acceptance,
-                        REGIONAL_SCORE_FACTOR * options.min_score_m,
-                    )
-                });
-                // Two runs draw one wall a cell apart, or one draws it thicker, and each such
-                // cell disagrees with the other map's free space as much as a wall in the open
-                // would (real pairs whose walls all match within a cell: acceptance 0.92–0.95).
-                // Counted as the walls are, within their tolerance, those cells agree; that is
-                // more freedom still, so the verdict asks as much wall as a regional one.
-                let relaxed = t.acceptance_beside_walls();
-                match by_region {
-                    Some((true, score)) => {
-                        regional = true;
-                        (true, score)
-                    }
-                    _ => match passes(&t, relaxed, REGIONAL_SCORE_FACTOR * options.min_score_m) {
-                        (true, score) => {
-                            (beside_walls, acceptance) = (true, relaxed);
-                            (true, score)
-                        }
-                        _ => refused,
-                    },
-                }
+        Some(t) => {
+            let whole = passes(&t, acceptance, TOLERANT_SCORE_FACTOR * options.min_score_m);
+            let more_wall = REGIONAL_SCORE_FACTOR * options.min_score_m;
+            // Contradictions confined to a few tiles (a door open in one run and shut in the
+            // other, a corner one SLAM run bent) veto those tiles, not the transform: the rest
+            // must then hold even more wall, and the disputed tiles stay a small share.
+            let by_region = || {
+                (t.disputed_share() <= MAX_DISPUTED_SHARE)
+                    .then(|| passes(&t.undisputed(), acceptance, more_wall))
+                    .filter(|(valid, _)| *valid)
+            };
+            // Two runs draw one wall a cell apart, or one draws it thicker, and each such cell
+            // disagrees with the other map's free space as much as a wall in the open would
+            // (real pairs whose walls all match within a cell: acceptance 0.92–0.95). Counted
+            // as the walls are, within their tolerance, those cells agree; that is more freedom
+            // still, so the verdict asks as much wall as a regional one.
+            let relaxed = t.acceptance_beside_walls();
+            let by_walls_beside =
+                || Some(passes(&t, relaxed, more_wall)).filter(|(valid, _)| *valid);
+            if whole.0 {
+                whole
+            } else if let Some(passed) = by_region() {
+                regional = true;
+                passed
+            } else if let Some(passed) = by_walls_beside() {
+                (beside_walls, acceptance) = (true, relaxed);
+                passed
+            } else {
+                whole
             }
-        },
-        None => (rigid_valid, rigid_score),
+        }
     };
     let (matched_wall_m, contradicting_wall_m) = (e.matched_wall_m(), e.contradicting_wall_m());
     let wall_match = e.wall_match();

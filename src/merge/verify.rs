@@ -126,12 +126,11 @@ impl Evidence {
 
     /// The acceptance index with the cells of [`Self::beside_walls`] counted as agreeing.
     pub fn acceptance_beside_walls(&self) -> f64 {
-        let n = self.agreement.overlap();
-        if n == 0 {
-            0.0
-        } else {
-            (self.agreement.agree + self.beside_walls) as f64 / n as f64
+        Agreement {
+            agree: self.agreement.agree + self.beside_walls,
+            disagree: self.agreement.disagree - self.beside_walls,
         }
+        .acceptance()
     }
 
     /// Area known in both (m²).
