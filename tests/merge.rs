@@ -963,6 +963,92 @@ fn walls_one_run_drew_thicker_do_not_veto_a_right_transform() {
     assert_recovered(&a, &thick, &truth, "walls drawn thicker by one run");
 }
 
+/// One run draws every wall three cells thick and also saw shelving in one room where the other
+/// saw free floor: the thick walls hold the exact acceptance under the bar, which a regional
+/// verdict reads, and the shelving sinks the whole overlap's net wall, which a verdict with walls
+/// beside walls reads; so neither freedom alone lets the right transform pass, and both at once
+/// do. The same shelving spread through six rooms is still refused.
+#[test]
+fn thick_walls_and_a_disputed_corner_together_do_not_veto_a_right_transform() {
+    let fa = pose(-0.5, 0.0, 0.0);
+    let fb = pose(3.0, 0.5, 0.0) * pose(0.0, 0.0, 0.4) * pose(0.0, -1.0, 0.0);
+    let truth = fa.inverse() * fb;
+    const THICK_M: f64 = 0.076;
+    let on = |v: f64, at: f64| (v - at).abs() < THICK_M;
+    // Shelves in the south of the middle room, which both saw.
+    let shelves = |x: f64, y: f64, half: f64| {
+        [0.7, 1.3, 2.1, 2.8, 3.4]
+            .iter()
+            .any(|&y0| (y - y0).abs() < half)
+            && (4.5..7.5).contains(&x)
+    };
+    let a = building_with(
+        fa,
+        |x, _| x < 10.5,
+        false,
+        false,
+        |x, y| shelves(x, y, THIN_WALL_M),
+        THIN_WALL_M,
+    );
+    let thick_with = |extra: &dyn Fn(f64, f64) -> bool| {
+        building_with(
+            fb,
+            |x, _| x > 3.0,
+            false,
+            false,
+            |x, y| shelves(x, y, THICK_M) || extra(x, y),
+            THICK_M,
+        )
+    };
+    // Two rows of shelving along the north wall that only B saw.
+    let confined = thick_with(&|x, y| (on(y, 7.15) || on(y, 7.45)) && (4.2..6.3).contains(&x));
+    let options = AlignOptions::default();
+    let exact = mrmap::merge::verify::Verifier::new(&a, &confined).drift_tolerant_evidence(&truth);
+    assert!(
+        exact.agreement.acceptance() < options.min_acceptance,
+        "{exact:?}"
+    );
+    assert!(
+        exact.acceptance_beside_walls() > options.min_acceptance,
+        "{exact:?}"
+    );
+    assert!(exact.net_wall_m() < 0.0, "{exact:?}");
+    assert!(exact.disputed_share() < 0.2, "{exact:?}");
+    let judged = |b: &OccupancyGrid| {
+        mrmap::merge::align::refine_at(&a, b, &options, &truth).expect("both maps have walls")
+    };
+    let c = judged(&confined);
+    assert!(c.valid && c.regional && c.beside_walls, "{c:?}");
+    assert_recovered(
+        &a,
+        &confined,
+        &truth,
+        "thick walls and shelving in one room",
+    );
+    let spread = thick_with(&|x, y| {
+        [
+            (3.2, 1.7),
+            (5.0, 6.0),
+            (6.8, 4.5),
+            (4.4, 7.3),
+            (7.5, 1.0),
+            (6.8, 7.3),
+        ]
+        .iter()
+        .any(|&(x0, y0)| (on(y, y0) || on(y, y0 + 0.3)) && (x0..x0 + 0.9).contains(&x))
+    });
+    let s = judged(&spread);
+    assert!(!s.valid, "{s:?}");
+    assert!(s.disputed_share > c.disputed_share, "{s:?}");
+    let al = align(&a, &spread, &options, None);
+    assert_ne!(
+        al.status,
+        AlignStatus::Aligned,
+        "{:?}",
+        al.hypotheses.first()
+    );
+}
+
 /// The synthetic harness's hospital pair of seed 11 (20–40 %, the second view at twice the
 /// cells): the coarse field's optimum lay 2.4° off a start that passes rigidly, and with walls
 /// beside walls counted as agreeing it passed too; the refinement must keep the stricter pass.

@@ -392,6 +392,9 @@ const TOLERANT_MIN_ACCEPTANCE: f64 = 0.85;
 const MAX_DISPUTED_SHARE: f64 = 0.2;
 /// How many times the least score the undisputed tiles must hold.
 const REGIONAL_SCORE_FACTOR: f64 = 3.0;
+/// How many times the least score a verdict needs that sets disputed tiles aside and counts walls
+/// beside walls as agreeing, both.
+const BOTH_SCORE_FACTOR: f64 = 4.0;
 const TOLERANT_MIN_WALL_MATCH: f64 = 0.6;
 const NO_PRIOR: MotionPrior = MotionPrior {
     sigma_m: 1e9,
@@ -1110,6 +1113,20 @@ fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hyp
             let relaxed = t.acceptance_beside_walls();
             let by_walls_beside =
                 || Some(passes(&t, relaxed, more_wall)).filter(|(valid, _)| *valid);
+            // A drifted corner and walls drawn a cell apart elsewhere, in one pair (a real pair
+            // of seattle: disputed share 0.16, acceptance 0.937 exactly and 0.97 beside walls):
+            // both freedoms at once, and one factor of the least score more than either asks.
+            let by_both = || {
+                (t.disputed_share() <= MAX_DISPUTED_SHARE)
+                    .then(|| {
+                        passes(
+                            &t.undisputed(),
+                            relaxed,
+                            BOTH_SCORE_FACTOR * options.min_score_m,
+                        )
+                    })
+                    .filter(|(valid, _)| *valid)
+            };
             if whole.0 {
                 whole
             } else if let Some(passed) = by_region() {
@@ -1117,6 +1134,9 @@ fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hyp
                 passed
             } else if let Some(passed) = by_walls_beside() {
                 (beside_walls, acceptance) = (true, relaxed);
+                passed
+            } else if let Some(passed) = by_both() {
+                (regional, beside_walls, acceptance) = (true, true, relaxed);
                 passed
             } else {
                 whole
