@@ -90,12 +90,10 @@ impl ScanInserter {
         beams: &[Beam],
         hits_out: &mut Vec<usize>,
     ) {
-        let n = grid.geometry().len();
-        if self.marks.len() != n {
-            // A resized grid: old marks are meaningless.
-            self.marks = vec![0; n];
-            self.scan = 0;
-        }
+        // Another grid, or this one grown: the marks left in the buffer, wherever they now fall,
+        // are of earlier scans and below this scan's, so the buffer is only resized, not zeroed
+        // (zeroing a local map's buffer at each growth was 2 % of Acapulco's time).
+        self.marks.resize(grid.geometry().len(), 0);
         self.scan += 1;
         if self.scan >= u32::MAX / 2 {
             self.marks.fill(0);
