@@ -71,11 +71,18 @@ struct Search {
     keep: usize,
     separation: i32,
     skip_suppressed: bool,
+    /// Whether a single best match's roots may be blocks of rotations (always, but for the test
+    /// that shows the best is as good).
+    block_rotations: bool,
 }
 
 #[derive(Clone, Copy)]
 struct Candidate {
+    /// The first rotation of the node's block of rotations.
     rotation: usize,
+    /// How many rotations the node holds: 1 below the roots, more at a root of a search that
+    /// branches over rotations too.
+    rotations: usize,
     dx: i32,
     dy: i32,
     /// Fit times the prior: what the search maximises (an upper bound above the leaves).
@@ -124,6 +131,7 @@ impl CorrelativeMatcher {
             keep,
             separation,
             skip_suppressed: true,
+            block_rotations: true,
         };
         self.search(field, points, prior, uncertainty, search)
     }
@@ -140,6 +148,7 @@ impl CorrelativeMatcher {
             keep,
             separation,
             skip_suppressed,
+            block_rotations,
         } = search;
         if points.is_empty() || keep == 0 {
             return Vec::new();
@@ -202,18 +211,47 @@ impl CorrelativeMatcher {
                 fit,
             )
         };
-        let depth = field.depth().min((2 * window + 1).ilog2() as usize);
+        let mut depth = field.depth().min((2 * window + 1).ilog2() as usize);
+        // The roots of a search over many rotations are blocks of rotations (a wide search's
+        // thousands of rotations bounded one by one were nine tenths of its sums), split into
+        // single rotations when popped. Only for a single best match: which of two equal leaves
+        // is found first could change the kept set of several.
+        let cells_per_step = 2.0 * reach * (0.5 * step).sin() / res;
+        let blocks = (block_rotations && keep == 1 && scans.len() >= 64)
+            .then(|| rotation_blocks(cells_per_step, depth))
+            .flatten();
+        let (block, spread) = match blocks {
+            Some(blocks) => {
+                depth -= 1;
+                blocks
+            }
+            None => (1, 0),
+        };
         let top = 1i32 << depth;
+        let block_score_at = |first: usize, count: usize, k: usize, dx: i32, dy: i32| {
+            let fit = block_fit_sum(field, &scans[first..first + count], spread, k, dx, dy) / n;
+            let prior = rotation_prior[first..first + count]
+                .iter()
+                .fold(0.0f32, |a, &b| a.max(b));
+            (fit * prior * translation_prior(k, dx, dy), fit)
+        };
         let mut stack: Vec<(usize, Candidate)> = Vec::new();
         let mut roots = Vec::new();
-        for rot in 0..scans.len() {
+        let mut first = 0;
+        while first < scans.len() {
+            let count = block.min(scans.len() - first);
             let mut dx = -window;
             while dx <= window {
                 let mut dy = -window;
                 while dy <= window {
-                    let (score, fit) = score_at(rot, depth, dx, dy);
+                    let (score, fit) = if count == 1 {
+                        score_at(first, depth, dx, dy)
+                    } else {
+                        block_score_at(first, count, depth, dx, dy)
+                    };
                     roots.push(Candidate {
-                        rotation: rot,
+                        rotation: first,
+                        rotations: count,
                         dx,
                         dy,
                         score,
@@ -223,6 +261,7 @@ impl CorrelativeMatcher {
                 }
                 dx += top;
             }
+            first += count;
         }
         // A root that fits below the minimum, or scores nothing, would be dropped when popped:
         // dropped before the sort instead (a wide search's roots are thousands).
@@ -239,6 +278,24 @@ impl CorrelativeMatcher {
                 0.0
             };
             if c.score <= bar || c.fit < self.options.min_score as f32 {
+                continue;
+            }
+            if c.rotations > 1 {
+                let mut singles: Vec<(usize, Candidate)> = (c.rotation..c.rotation + c.rotations)
+                    .map(|rotation| {
+                        let (score, fit) = score_at(rotation, k, c.dx, c.dy);
+                        let single = Candidate {
+                            rotation,
+                            rotations: 1,
+                            score,
+                            fit,
+                            ..c
+                        };
+                        (k, single)
+                    })
+                    .collect();
+                singles.sort_by(|a, b| a.1.score.total_cmp(&b.1.score));
+                stack.extend(singles);
                 continue;
             }
             if skip_suppressed
@@ -280,6 +337,7 @@ impl CorrelativeMatcher {
                     let (score, fit) = score_at(c.rotation, k - 1, dx, dy);
                     children[count] = Candidate {
                         rotation: c.rotation,
+                        rotations: 1,
                         dx,
                         dy,
                         score,
@@ -302,6 +360,37 @@ impl CorrelativeMatcher {
             })
             .collect()
     }
+}
+
+/// Blocks of rotations for roots one level below `depth`: how many rotations a block holds and
+/// `spread`, how many cells its middle rotation's points lie at most from the others' (the
+/// rotation step moves the farthest point `cells_per_step` cells). A block's bound is read at
+/// `depth` over its translation block widened by `spread` on each side, which holds while
+/// `spread` ≤ 2^(depth − 2). `None` when blocks of fewer than five rotations would result: roots
+/// one level down are four times as many per rotation, which those would not pay for.
+fn rotation_blocks(cells_per_step: f64, depth: usize) -> Option<(usize, i32)> {
+    if depth < 2 || cells_per_step <= 0.0 {
+        return None;
+    }
+    // With a margin for rounding, on both sides of the bound.
+    let half = (1i32 << (depth - 2)) as f64;
+    let half_width = ((half - 1e-6) / (cells_per_step * (1.0 + 1e-9))).floor() as usize;
+    let spread = (half_width as f64 * cells_per_step * (1.0 + 1e-9) + 1e-9).ceil() as i32;
+    (half_width >= 2).then_some((2 * half_width + 1, spread))
+}
+
+/// An upper bound, over every rotation of `scans` (a block from [`rotation_blocks`]) and every
+/// translation of the block of 2^k cells at (dx, dy), of the sum of the field at the points:
+/// the middle rotation's points read one level up, over the block widened by `spread`.
+fn block_fit_sum(
+    field: &LikelihoodField,
+    scans: &[Cells],
+    spread: i32,
+    k: usize,
+    dx: i32,
+    dy: i32,
+) -> f32 {
+    field.bound_sum(k + 1, &scans[scans.len() / 2], dx - spread, dy - spread)
 }
 
 /// Whether no leaf of `node`'s block (`span` cells past its corner on each axis) can change the
@@ -470,6 +559,7 @@ mod tests {
                     keep,
                     separation,
                     skip_suppressed,
+                    block_rotations: true,
                 };
                 matcher.search(&field, &points, &prior, &LOOSE, search)
             };
@@ -480,6 +570,120 @@ mod tests {
                 "case {case}: the window holds that many maxima"
             );
             assert_eq!(fast, full, "case {case}");
+        }
+    }
+
+    /// What a search maximises at a match: its fit times the motion prior's factor there.
+    fn weighted(m: &Match, prior: &Pose2, uncertainty: &MotionPrior) -> f64 {
+        let turn = (prior.rotation.inverse() * m.pose.rotation).angle() / uncertainty.sigma_rad;
+        let shift =
+            (m.pose.translation.vector - prior.translation.vector).norm() / uncertainty.sigma_m;
+        m.score * (-0.5 * (turn * turn + shift * shift)).exp()
+    }
+
+    #[test]
+    fn rotations_branched_in_blocks_find_as_good_a_match_as_each_rotation_bounded_alone() {
+        let map = room();
+        let mut frozen = LikelihoodField::of_map(&map, 1.5, 4);
+        frozen.freeze();
+        let pyramid = LikelihoodField::of_map(&map, 1.5, 4);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(31);
+        for case in 0..24 {
+            let truth = pose(
+                rng.random_range(-1.5..1.5),
+                rng.random_range(-1.5..1.5),
+                rng.random_range(-3.0..3.0),
+            );
+            let points = points_seen(&map, &truth);
+            // Priors up to a half turn off, searched over windows of 20° to the whole circle.
+            let prior = truth
+                * pose(
+                    rng.random_range(-0.4..0.4),
+                    rng.random_range(-0.4..0.4),
+                    rng.random_range(-3.0..3.0),
+                );
+            let matcher = CorrelativeMatcher::new(CorrelativeOptions {
+                linear_window: rng.random_range(0.3..1.0),
+                angular_window: rng.random_range(0.35..std::f64::consts::PI),
+                min_score: 0.0,
+                min_angular_step: 0.0,
+            });
+            let uncertainty = MotionPrior {
+                sigma_m: rng.random_range(0.1..2.0),
+                sigma_rad: rng.random_range(0.1..2.0),
+            };
+            let field = if case % 2 == 0 { &frozen } else { &pyramid };
+            let run = |block_rotations| {
+                let search = Search {
+                    keep: 1,
+                    separation: 0,
+                    skip_suppressed: true,
+                    block_rotations,
+                };
+                matcher.search(field, &points, &prior, &uncertainty, search)[0]
+            };
+            let (blocked, alone) = (run(true), run(false));
+            let (b, a) = (
+                weighted(&blocked, &prior, &uncertainty),
+                weighted(&alone, &prior, &uncertainty),
+            );
+            assert!(
+                (b - a).abs() <= 1e-5 * a.max(1e-3),
+                "case {case}: {b} against {a}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_block_of_rotations_bounds_each_of_its_rotations_at_each_of_its_translations() {
+        let map = room();
+        let mut frozen = LikelihoodField::of_map(&map, 1.5, 4);
+        frozen.freeze();
+        let pyramid = LikelihoodField::of_map(&map, 1.5, 4);
+        let geometry = *map.geometry();
+        let res = geometry.resolution();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(47);
+        for case in 0..200 {
+            let at = pose(
+                rng.random_range(-1.5..1.5),
+                rng.random_range(-1.5..1.5),
+                rng.random_range(-3.0..3.0),
+            );
+            // One or two wall points, so that the bound is a window's maximum and not a sum
+            // that many points make loose.
+            let seen = points_seen(&map, &at);
+            let points: Vec<Point2<f64>> = (0..rng.random_range(1..3))
+                .map(|_| seen[rng.random_range(0..seen.len())])
+                .collect();
+            let reach = points.iter().map(|p| p.coords.norm()).fold(res, f64::max);
+            // The search's own lattice: the turn that moves the farthest point by a cell.
+            let step = (1.0 - res * res / (2.0 * reach * reach)).acos();
+            let (block, spread) =
+                rotation_blocks(2.0 * reach * (0.5 * step).sin() / res, 4).expect("blocks");
+            let (px, py, pth) = xy_theta(&at);
+            let first = rng.random_range(-40.0..40.0);
+            let scans: Vec<Cells> = (0..block)
+                .map(|j| {
+                    let (s, c) = (pth + (first + j as f64) * step).sin_cos();
+                    Cells::of_points(&points, |p| {
+                        geometry.to_cell_coords(&Point2::new(
+                            px + c * p.x - s * p.y,
+                            py + s * p.x + c * p.y,
+                        ))
+                    })
+                })
+                .collect();
+            let field = if case % 2 == 0 { &frozen } else { &pyramid };
+            let (dx, dy) = (rng.random_range(-12..4), rng.random_range(-12..4));
+            let bound = block_fit_sum(field, &scans, spread, 3, dx, dy);
+            for scan in &scans {
+                for x in dx..dx + 8 {
+                    for y in dy..dy + 8 {
+                        let fit = field.bound_sum(0, scan, x, y);
+                        assert!(fit <= bound + 1e-3, "case {case}: {fit} above {bound}");
+                    }
+                }
+            }
         }
     }
 }
