@@ -746,6 +746,15 @@ fn building(
 /// Half the width of [`building`]'s walls (m): a wall one cell of 5 cm thick.
 const THIN_WALL_M: f64 = 0.026;
 
+/// Rows of shelving across the south of [`building`]'s middle room, `half_m` each side of their
+/// line (in the building's frame).
+fn shelf_rows(x: f64, y: f64, half_m: f64) -> bool {
+    [0.7, 1.3, 2.1, 2.8, 3.4]
+        .iter()
+        .any(|&y0| (y - y0).abs() < half_m)
+        && (4.5..7.5).contains(&x)
+}
+
 /// [`building`] with the walls where `extra` says (in the building's frame) added: furniture
 /// or a shut door that one map saw and the other did not; walls occupied within `half_wall_m`.
 fn building_with(
@@ -930,9 +939,8 @@ fn walls_one_run_drew_thicker_do_not_veto_a_right_transform() {
     let truth = fa.inverse() * fb;
     // Shelving in the middle room, as real buildings are cluttered: more wall per floor area.
     let shelves = |x: f64, y: f64, half: f64| {
-        let on = |v: f64, at: f64| (v - at).abs() < half;
-        [0.7, 1.3, 2.1, 2.8, 3.4].iter().any(|&y0| on(y, y0)) && (4.5..7.5).contains(&x)
-            || [5.2, 6.6].iter().any(|&x0| on(x, x0)) && (5.0..7.5).contains(&y)
+        shelf_rows(x, y, half)
+            || [5.2, 6.6].iter().any(|&x0| (x - x0).abs() < half) && (5.0..7.5).contains(&y)
     };
     let a = building_with(
         fa,
@@ -976,18 +984,12 @@ fn thick_walls_and_a_disputed_corner_together_do_not_veto_a_right_transform() {
     const THICK_M: f64 = 0.076;
     let on = |v: f64, at: f64| (v - at).abs() < THICK_M;
     // Shelves in the south of the middle room, which both saw.
-    let shelves = |x: f64, y: f64, half: f64| {
-        [0.7, 1.3, 2.1, 2.8, 3.4]
-            .iter()
-            .any(|&y0| (y - y0).abs() < half)
-            && (4.5..7.5).contains(&x)
-    };
     let a = building_with(
         fa,
         |x, _| x < 10.5,
         false,
         false,
-        |x, y| shelves(x, y, THIN_WALL_M),
+        |x, y| shelf_rows(x, y, THIN_WALL_M),
         THIN_WALL_M,
     );
     let thick_with = |extra: &dyn Fn(f64, f64) -> bool| {
@@ -996,7 +998,7 @@ fn thick_walls_and_a_disputed_corner_together_do_not_veto_a_right_transform() {
             |x, _| x > 3.0,
             false,
             false,
-            |x, y| shelves(x, y, THICK_M) || extra(x, y),
+            |x, y| shelf_rows(x, y, THICK_M) || extra(x, y),
             THICK_M,
         )
     };

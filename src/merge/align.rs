@@ -1100,11 +1100,12 @@ fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hyp
             // Contradictions confined to a few tiles (a door open in one run and shut in the
             // other, a corner one SLAM run bent) veto those tiles, not the transform: the rest
             // must then hold even more wall, and the disputed tiles stay a small share.
-            let by_region = || {
+            let undisputed = |acceptance: f64, min_score_m: f64| {
                 (t.disputed_share() <= MAX_DISPUTED_SHARE)
-                    .then(|| passes(&t.undisputed(), acceptance, more_wall))
+                    .then(|| passes(&t.undisputed(), acceptance, min_score_m))
                     .filter(|(valid, _)| *valid)
             };
+            let by_region = || undisputed(acceptance, more_wall);
             // Two runs draw one wall a cell apart, or one draws it thicker, and each such cell
             // disagrees with the other map's free space as much as a wall in the open would
             // (real pairs whose walls all match within a cell: acceptance 0.92–0.95). Counted
@@ -1116,17 +1117,7 @@ fn verify(verifier: &Verifier, transform: &Pose2, options: &AlignOptions) -> Hyp
             // A drifted corner and walls drawn a cell apart elsewhere, in one pair (a real pair
             // of seattle: disputed share 0.16, acceptance 0.937 exactly and 0.97 beside walls):
             // both freedoms at once, and one factor of the least score more than either asks.
-            let by_both = || {
-                (t.disputed_share() <= MAX_DISPUTED_SHARE)
-                    .then(|| {
-                        passes(
-                            &t.undisputed(),
-                            relaxed,
-                            BOTH_SCORE_FACTOR * options.min_score_m,
-                        )
-                    })
-                    .filter(|(valid, _)| *valid)
-            };
+            let by_both = || undisputed(relaxed, BOTH_SCORE_FACTOR * options.min_score_m);
             if whole.0 {
                 whole
             } else if let Some(passed) = by_region() {

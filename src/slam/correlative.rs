@@ -7,6 +7,7 @@
 
 use super::field::LikelihoodField;
 use super::shifted_sum::Cells;
+use crate::grid::GridGeometry;
 use crate::pose::{Pose2, pose, xy_theta};
 use nalgebra::Point2;
 
@@ -161,8 +162,7 @@ impl CorrelativeMatcher {
             .fold(0.0f64, f64::max)
             .max(res);
         // The rotation that moves the farthest point by one cell (Hess et al. 2016, eq. 7).
-        let step = (1.0 - res * res / (2.0 * reach * reach))
-            .acos()
+        let step = one_cell_turn(res, reach)
             .max(1e-4)
             .max(self.options.min_angular_step);
         let turns = (self.options.angular_window / step).ceil() as i32;
@@ -170,15 +170,7 @@ impl CorrelativeMatcher {
         let (px, py, pth) = xy_theta(prior);
         // Points of each rotation, as integer cells of the prior's translation.
         let scans: Vec<Cells> = (-turns..=turns)
-            .map(|k| {
-                let (s, c) = (pth + k as f64 * step).sin_cos();
-                Cells::of_points(points, |p| {
-                    geometry.to_cell_coords(&Point2::new(
-                        px + c * p.x - s * p.y,
-                        py + s * p.x + c * p.y,
-                    ))
-                })
-            })
+            .map(|k| cells_at(&geometry, points, px, py, pth + k as f64 * step))
             .collect();
         let n = points.len() as f32;
         // The prior's factor for a rotation, and its largest value over a block of translations
@@ -216,9 +208,8 @@ impl CorrelativeMatcher {
         // thousands of rotations bounded one by one were nine tenths of its sums), split into
         // single rotations when popped. Only for a single best match: which of two equal leaves
         // is found first could change the kept set of several.
-        let cells_per_step = 2.0 * reach * (0.5 * step).sin() / res;
         let blocks = (block_rotations && keep == 1 && scans.len() >= 64)
-            .then(|| rotation_blocks(cells_per_step, depth))
+            .then(|| rotation_blocks(res, reach, step, depth))
             .flatten();
         let (block, spread) = match blocks {
             Some(blocks) => {
@@ -362,13 +353,34 @@ impl CorrelativeMatcher {
     }
 }
 
-/// Blocks of rotations for roots one level below `depth`: how many rotations a block holds and
-/// `spread`, how many cells its middle rotation's points lie at most from the others' (the
-/// rotation step moves the farthest point `cells_per_step` cells). A block's bound is read at
-/// `depth` over its translation block widened by `spread` on each side, which holds while
-/// `spread` ≤ 2^(depth − 2). `None` when blocks of fewer than five rotations would result: roots
-/// one level down are four times as many per rotation, which those would not pay for.
-fn rotation_blocks(cells_per_step: f64, depth: usize) -> Option<(usize, i32)> {
+/// The rotation that moves a point `reach` metres out by one cell of `res` (Hess et al. 2016,
+/// eq. 7).
+fn one_cell_turn(res: f64, reach: f64) -> f64 {
+    (1.0 - res * res / (2.0 * reach * reach)).acos()
+}
+
+/// `points` (scan frame) turned by `theta` and moved to (px, py), as cells of `geometry`.
+fn cells_at(
+    geometry: &GridGeometry,
+    points: &[Point2<f64>],
+    px: f64,
+    py: f64,
+    theta: f64,
+) -> Cells {
+    let (s, c) = theta.sin_cos();
+    Cells::of_points(points, |p| {
+        geometry.to_cell_coords(&Point2::new(px + c * p.x - s * p.y, py + s * p.x + c * p.y))
+    })
+}
+
+/// Blocks of rotations `step` apart, for roots one level below `depth`: how many rotations a
+/// block holds and `spread`, how many cells its middle rotation's points lie at most from the
+/// others' (a step moves the farthest point, `reach` metres out, by its chord). A block's bound
+/// is read at `depth` over its translation block widened by `spread` on each side, which holds
+/// while `spread` ≤ 2^(depth − 2). `None` when blocks of fewer than five rotations would result:
+/// roots one level down are four times as many per rotation, which those would not pay for.
+fn rotation_blocks(res: f64, reach: f64, step: f64, depth: usize) -> Option<(usize, i32)> {
+    let cells_per_step = 2.0 * reach * (0.5 * step).sin() / res;
     if depth < 2 || cells_per_step <= 0.0 {
         return None;
     }
@@ -423,7 +435,7 @@ fn suppressed(kept: &[Candidate], node: &Candidate, span: i32, separation: i32) 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grid::{CellState, GridGeometry, OccupancyGrid};
+    use crate::grid::{CellState, OccupancyGrid};
     use crate::pose::angle_distance;
     use rand::{RngExt, SeedableRng};
 
@@ -451,6 +463,15 @@ mod tests {
             wall(100 + i, 40 + i);
         }
         OccupancyGrid::from_states(geo, &states)
+    }
+
+    /// A pose well inside [`room`], at any heading.
+    fn room_pose(rng: &mut rand_chacha::ChaCha8Rng) -> Pose2 {
+        pose(
+            rng.random_range(-1.5..1.5),
+            rng.random_range(-1.5..1.5),
+            rng.random_range(-3.0..3.0),
+        )
     }
 
     fn points_seen(map: &OccupancyGrid, at: &Pose2) -> Vec<Point2<f64>> {
@@ -546,11 +567,7 @@ mod tests {
         });
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(23);
         for case in 0..12 {
-            let truth = pose(
-                rng.random_range(-1.5..1.5),
-                rng.random_range(-1.5..1.5),
-                rng.random_range(-3.0..3.0),
-            );
+            let truth = room_pose(&mut rng);
             let points = points_seen(&map, &truth);
             let prior = truth * pose(rng.random_range(-0.5..0.5), 0.3, 0.05);
             let (keep, separation) = ([1, 4, 12][case % 3], [2, 5, 8][case % 3]);
@@ -589,11 +606,7 @@ mod tests {
         let pyramid = LikelihoodField::of_map(&map, 1.5, 4);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(31);
         for case in 0..24 {
-            let truth = pose(
-                rng.random_range(-1.5..1.5),
-                rng.random_range(-1.5..1.5),
-                rng.random_range(-3.0..3.0),
-            );
+            let truth = room_pose(&mut rng);
             let points = points_seen(&map, &truth);
             // Priors up to a half turn off, searched over windows of 20° to the whole circle.
             let prior = truth
@@ -644,11 +657,7 @@ mod tests {
         let res = geometry.resolution();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(47);
         for case in 0..200 {
-            let at = pose(
-                rng.random_range(-1.5..1.5),
-                rng.random_range(-1.5..1.5),
-                rng.random_range(-3.0..3.0),
-            );
+            let at = room_pose(&mut rng);
             // One or two wall points, so that the bound is a window's maximum and not a sum
             // that many points make loose.
             let seen = points_seen(&map, &at);
@@ -657,21 +666,12 @@ mod tests {
                 .collect();
             let reach = points.iter().map(|p| p.coords.norm()).fold(res, f64::max);
             // The search's own lattice: the turn that moves the farthest point by a cell.
-            let step = (1.0 - res * res / (2.0 * reach * reach)).acos();
-            let (block, spread) =
-                rotation_blocks(2.0 * reach * (0.5 * step).sin() / res, 4).expect("blocks");
+            let step = one_cell_turn(res, reach);
+            let (block, spread) = rotation_blocks(res, reach, step, 4).expect("blocks");
             let (px, py, pth) = xy_theta(&at);
             let first = rng.random_range(-40.0..40.0);
             let scans: Vec<Cells> = (0..block)
-                .map(|j| {
-                    let (s, c) = (pth + (first + j as f64) * step).sin_cos();
-                    Cells::of_points(&points, |p| {
-                        geometry.to_cell_coords(&Point2::new(
-                            px + c * p.x - s * p.y,
-                            py + s * p.x + c * p.y,
-                        ))
-                    })
-                })
+                .map(|j| cells_at(&geometry, &points, px, py, pth + (first + j as f64) * step))
                 .collect();
             let field = if case % 2 == 0 { &frozen } else { &pyramid };
             let (dx, dy) = (rng.random_range(-12..4), rng.random_range(-12..4));
