@@ -10,6 +10,7 @@ use super::shifted_sum::Cells;
 use crate::grid::GridGeometry;
 use crate::pose::{Pose2, pose, xy_theta};
 use nalgebra::Point2;
+use std::cell::OnceCell;
 
 /// The search window and lattice.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -168,10 +169,16 @@ impl CorrelativeMatcher {
         let turns = (self.options.angular_window / step).ceil() as i32;
         let window = (self.options.linear_window / res).ceil() as i32;
         let (px, py, pth) = xy_theta(prior);
-        // Points of each rotation, as integer cells of the prior's translation.
-        let scans: Vec<Cells> = (-turns..=turns)
-            .map(|k| cells_at(&geometry, points, px, py, pth + k as f64 * step))
-            .collect();
+        // Points of each rotation, as integer cells of the prior's translation, made when first
+        // read: the roots of blocks of rotations read their middle rotation's alone, and most
+        // blocks are never split (turning every rotation's points was 7 % of a log's time).
+        let scans: Vec<OnceCell<Cells>> = (-turns..=turns).map(|_| OnceCell::new()).collect();
+        let cells = |rot: usize| -> &Cells {
+            scans[rot].get_or_init(|| {
+                let k = rot as i32 - turns;
+                cells_at(&geometry, points, px, py, pth + k as f64 * step)
+            })
+        };
         let n = points.len() as f32;
         // The prior's factor for a rotation, and its largest value over a block of translations
         // (from the block's nearest point to the prior), which keeps the bounds upper bounds.
@@ -197,7 +204,7 @@ impl CorrelativeMatcher {
             (-0.5 * (x * x + y * y)).exp() as f32
         };
         let score_at = |rot: usize, k: usize, dx: i32, dy: i32| -> (f32, f32) {
-            let fit = field.bound_sum(k, &scans[rot], dx, dy) / n;
+            let fit = field.bound_sum(k, cells(rot), dx, dy) / n;
             (
                 fit * rotation_prior[rot] * translation_prior(k, dx, dy),
                 fit,
@@ -220,7 +227,8 @@ impl CorrelativeMatcher {
         };
         let top = 1i32 << depth;
         let block_score_at = |first: usize, count: usize, k: usize, dx: i32, dy: i32| {
-            let fit = block_fit_sum(field, &scans[first..first + count], spread, k, dx, dy) / n;
+            let middle = cells(first + count / 2);
+            let fit = block_fit_sum(field, middle, spread, k, dx, dy) / n;
             let prior = rotation_prior[first..first + count]
                 .iter()
                 .fold(0.0f32, |a, &b| a.max(b));
@@ -391,18 +399,18 @@ fn rotation_blocks(res: f64, reach: f64, step: f64, depth: usize) -> Option<(usi
     (half_width >= 2).then_some((2 * half_width + 1, spread))
 }
 
-/// An upper bound, over every rotation of `scans` (a block from [`rotation_blocks`]) and every
+/// An upper bound, over every rotation of a block from [`rotation_blocks`] and every
 /// translation of the block of 2^k cells at (dx, dy), of the sum of the field at the points:
-/// the middle rotation's points read one level up, over the block widened by `spread`.
+/// the `middle` rotation's points read one level up, over the block widened by `spread`.
 fn block_fit_sum(
     field: &LikelihoodField,
-    scans: &[Cells],
+    middle: &Cells,
     spread: i32,
     k: usize,
     dx: i32,
     dy: i32,
 ) -> f32 {
-    field.bound_sum(k + 1, &scans[scans.len() / 2], dx - spread, dy - spread)
+    field.bound_sum(k + 1, middle, dx - spread, dy - spread)
 }
 
 /// Whether no leaf of `node`'s block (`span` cells past its corner on each axis) can change the
@@ -675,7 +683,7 @@ mod tests {
                 .collect();
             let field = if case % 2 == 0 { &frozen } else { &pyramid };
             let (dx, dy) = (rng.random_range(-12..4), rng.random_range(-12..4));
-            let bound = block_fit_sum(field, &scans, spread, 3, dx, dy);
+            let bound = block_fit_sum(field, &scans[scans.len() / 2], spread, 3, dx, dy);
             for scan in &scans {
                 for x in dx..dx + 8 {
                     for y in dy..dy + 8 {
