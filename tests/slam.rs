@@ -183,6 +183,52 @@ fn at_the_default_odometry_noise_intel_keeps_its_turns() {
 }
 
 #[test]
+fn with_a_back_end_the_front_end_follows_the_odometry_less_along_corridors() {
+    let (Some(aces), Some(seattle)) = (shared_log("aces"), shared_log("seattle")) else {
+        eprintln!("shared data missing: skipped");
+        return;
+    };
+    let env = TestEnv::new();
+    // At the default noise a 1 m step's odometry errs by decimetres, and along a corridor the
+    // walls leave the step to the motion prior: at its full weight the SLAM kept half of the
+    // odometry's along-track error on ACES. Each run's RPE over 1 m, with the back end's weaker
+    // prior and with the front end's own.
+    let noise = noise_of_default(1.0);
+    let mut pairs = Vec::new();
+    for (name, log) in [("aces", &aces), ("seattle", &seattle)] {
+        for seed in [3, 4] {
+            let rpe = |weight: Option<f64>, tag: &str| {
+                let mut slam = SlamOptions::for_logs();
+                if let Some(back_end) = &mut slam.loop_closure {
+                    back_end.front_end_prior_weight = weight;
+                }
+                let out = env.path().join(format!("{name}-{seed}-{tag}"));
+                let r = replay_perturbed(log, out, noise, seed, slam);
+                r.rpe_1m.unwrap().mean_translation_m
+            };
+            let weaker = rpe(
+                SlamOptions::for_logs()
+                    .loop_closure
+                    .unwrap()
+                    .front_end_prior_weight,
+                "weaker",
+            );
+            let own = rpe(None, "own");
+            assert!(
+                weaker < own,
+                "{name} seed {seed}: RPE {weaker:.4} m against {own:.4} m"
+            );
+            pairs.push((weaker, own));
+        }
+    }
+    let (weaker, own): (f64, f64) = pairs.iter().fold((0.0, 0.0), |s, p| (s.0 + p.0, s.1 + p.1));
+    assert!(
+        weaker <= 0.93 * own,
+        "mean RPE {weaker:.4} against {own:.4} (sums)"
+    );
+}
+
+#[test]
 fn loop_closure_bounds_the_drift_on_aces_where_the_front_end_alone_breaks() {
     let Some(log) = shared_log("aces") else {
         eprintln!("shared data missing: skipped");

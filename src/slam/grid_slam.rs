@@ -420,7 +420,20 @@ impl GridSlam {
             None => *odometry,
             Some(_) => self.pose * delta,
         };
-        let prior = self.options.odometry.prior_for(&delta);
+        let odometry_model = match (&self.back_end, self.options.loop_closure) {
+            (
+                Some(_),
+                Some(LoopClosureOptions {
+                    front_end_prior_weight: Some(weight),
+                    ..
+                }),
+            ) => OdometryUncertainty {
+                weight,
+                ..self.options.odometry
+            },
+            _ => self.options.odometry,
+        };
+        let prior = odometry_model.prior_for(&delta);
         self.last_odometry = Some(*odometry);
         self.collect_points(ranges, ignore);
         let pull =

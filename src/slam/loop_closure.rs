@@ -72,6 +72,20 @@ pub struct LoopClosureOptions {
     pub confirm_sigmas: f64,
     /// How closures waiting for another's agreement are compared, and how long they wait.
     pub agreement: Agreement,
+    /// How much the front end's motion prior counts while this back end runs, in place of
+    /// [`OdometryUncertainty::weight`](super::grid_slam::OdometryUncertainty::weight); `None`
+    /// keeps that. Its local maps hold the last few metres' walls only, so a weaker prior cannot
+    /// let a scan snap onto walls drawn before the drift, and along a corridor, where the prior
+    /// decides what the walls leave open, the few features a scan sees then outvote odometry that
+    /// errs by decimetres a step. Default 0.05 (half the front end's own): on the shared logs at
+    /// the default noise, seeds 3–20 (126 runs), 72 runs end within 0.5 m instead of 59, the
+    /// mean ATE after the rigid fit is 0.26 m instead of 0.32 and the RPE over 1 m 0.054 m instead
+    /// of 0.062; at a quarter of the noise (seeds 3–14, 84 runs) about as before (60 runs within
+    /// 0.5 m instead of 62, the mean after the rigid fit 0.168 m instead of 0.175). The front end alone,
+    /// matching the whole map, keeps its own: on the real-map benchmark's pieces, mapped so at a
+    /// quarter of the noise (seeds 1–8), 0.05 left 10 more of them broken. [`Self::for_simulator`]:
+    /// `None`.
+    pub front_end_prior_weight: Option<f64>,
     /// The optimiser.
     pub optimizer: OptimizerOptions,
 }
@@ -98,6 +112,7 @@ impl Default for LoopClosureOptions {
             reject_sigmas: 6.0,
             confirm_sigmas: f64::INFINITY,
             agreement: Agreement::default(),
+            front_end_prior_weight: Some(0.05),
             optimizer: OptimizerOptions::default(),
         }
     }
@@ -114,6 +129,7 @@ impl LoopClosureOptions {
     pub fn for_simulator() -> Self {
         Self {
             confirm_sigmas: 6.0,
+            front_end_prior_weight: None,
             ..Self::default()
         }
     }
