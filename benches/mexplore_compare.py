@@ -24,7 +24,9 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import time
 
+import numpy as np
 import yaml
 
 
@@ -118,9 +120,18 @@ def main():
         a_meta = map_meta(os.path.join(args.cases, case["a"]))
         b_meta = map_meta(os.path.join(args.cases, case["b"]))
         ga, gb = tool.load_grid(a_meta[0]), tool.load_grid(b_meta[0])
-        res, _ = tool.merge_pair(ga, gb, confidence=args.confidence, want_compose=False)
+        started = time.perf_counter()
+        try:
+            res, _ = tool.merge_pair(ga, gb, confidence=args.confidence, want_compose=False)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as e:
+            # The pipeline gives up on some pairs with an exception (a singular matrix when its
+            # transforms degenerate): for it, that pair is not placed.
+            res = {"success": False, "time_total_estimation_s": time.perf_counter() - started,
+                   "error": f"{type(e).__name__}: {e}"}
         row = {"a": case["a"], "b": case["b"], "band": case["band"], "building": case["building"],
                "millis": 1e3 * res["time_total_estimation_s"], "placed": res["success"]}
+        if "error" in res:
+            row["tool_error"] = res["error"]
         if not res["success"]:
             row["outcome"] = "refused"
         elif case["truth"] is None:
@@ -134,6 +145,10 @@ def main():
                 row[f"mrmap_millis_{threads}"] = mrmap_millis(args.mrmap, args.cases, case, threads)
         rows.append(row)
     print(f"m-explore pipeline (features + RANSAC, confidence {args.confidence}), on the pairs whose SLAM maps hold:")
+    errors = [r for r in rows if "tool_error" in r]
+    if errors:
+        print(f"({len(errors)} pairs where the pipeline raised, counted as refused: "
+              f"{errors[0]['tool_error']}, …)")
     table("band", rows, lambda r: r["band"])
     table("building", rows, lambda r: "different buildings" if r["band"] == "different buildings" else r["building"])
     theirs_ms = statistics.median(r["millis"] for r in rows)
