@@ -13,6 +13,7 @@ pub mod fuzzing;
 pub mod grid;
 pub mod io;
 pub mod live;
+pub mod memory;
 pub mod merge;
 pub mod numeric;
 pub mod parallel;

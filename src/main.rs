@@ -16,7 +16,8 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     set_signal_dispositions();
-    keep_freed_memory();
+    // SAFETY: first thing in main, before any thread exists.
+    unsafe { mrmap::memory::keep_freed_memory() };
     let cli = Cli::parse();
     match dispatch(cli) {
         Ok(code) => code,
@@ -41,22 +42,6 @@ fn set_signal_dispositions() {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
         libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
-    }
-}
-
-/// The SLAM and the merger drop and allocate grids and fields of megabytes all the time (a local
-/// map regrown, a submap frozen, a pair's fields). glibc hands blocks that large back to the kernel
-/// when they are freed, and the next one is faulted in again page by page (a tenth of Acapulco's
-/// time, by `perf`). Kept in the heap instead (blocks up to glibc's largest mmap threshold, 32 MiB,
-/// and no trimming of the heap's top) they are reused: on Edmonton's log 96 000 page faults
-/// instead of 260 000 and 0.78–0.92 of the CPU time, for 11 % more peak memory (341 → 378 MB).
-fn keep_freed_memory() {
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: called first thing in main, before any thread allocates; mallopt only sets tunables.
-    unsafe {
-        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
-        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
-        libc::mallopt(libc::M_TOP_PAD, 64 << 20);
     }
 }
 
