@@ -598,6 +598,14 @@ mod tests {
         }
     }
 
+    /// The room's field frozen (exact window maxima) and as a block pyramid: the search bounds
+    /// with either.
+    fn room_fields(map: &OccupancyGrid) -> (LikelihoodField, LikelihoodField) {
+        let mut frozen = LikelihoodField::of_map(map, 1.5, 4);
+        frozen.freeze();
+        (frozen, LikelihoodField::of_map(map, 1.5, 4))
+    }
+
     /// What a search maximises at a match: its fit times the motion prior's factor there.
     fn weighted(m: &Match, prior: &Pose2, uncertainty: &MotionPrior) -> f64 {
         let turn = (prior.rotation.inverse() * m.pose.rotation).angle() / uncertainty.sigma_rad;
@@ -609,9 +617,7 @@ mod tests {
     #[test]
     fn rotations_branched_in_blocks_find_as_good_a_match_as_each_rotation_bounded_alone() {
         let map = room();
-        let mut frozen = LikelihoodField::of_map(&map, 1.5, 4);
-        frozen.freeze();
-        let pyramid = LikelihoodField::of_map(&map, 1.5, 4);
+        let (frozen, pyramid) = room_fields(&map);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(31);
         for case in 0..24 {
             let truth = room_pose(&mut rng);
@@ -658,9 +664,7 @@ mod tests {
     #[test]
     fn a_block_of_rotations_bounds_each_of_its_rotations_at_each_of_its_translations() {
         let map = room();
-        let mut frozen = LikelihoodField::of_map(&map, 1.5, 4);
-        frozen.freeze();
-        let pyramid = LikelihoodField::of_map(&map, 1.5, 4);
+        let (frozen, pyramid) = room_fields(&map);
         let geometry = *map.geometry();
         let res = geometry.resolution();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(47);

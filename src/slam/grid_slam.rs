@@ -420,20 +420,16 @@ impl GridSlam {
             None => *odometry,
             Some(_) => self.pose * delta,
         };
-        let odometry_model = match (&self.back_end, self.options.loop_closure) {
-            (
-                Some(_),
-                Some(LoopClosureOptions {
-                    front_end_prior_weight: Some(weight),
-                    ..
-                }),
-            ) => OdometryUncertainty {
-                weight,
-                ..self.options.odometry
-            },
-            _ => self.options.odometry,
-        };
-        let prior = odometry_model.prior_for(&delta);
+        let weight = self
+            .back_end
+            .as_ref()
+            .and_then(|back_end| back_end.options().front_end_prior_weight)
+            .unwrap_or(self.options.odometry.weight);
+        let prior = OdometryUncertainty {
+            weight,
+            ..self.options.odometry
+        }
+        .prior_for(&delta);
         self.last_odometry = Some(*odometry);
         self.collect_points(ranges, ignore);
         let pull =

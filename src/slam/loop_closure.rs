@@ -81,10 +81,10 @@ pub struct LoopClosureOptions {
     /// the default noise, seeds 3–20 (126 runs), 72 runs end within 0.5 m instead of 59, the
     /// mean ATE after the rigid fit is 0.26 m instead of 0.32 and the RPE over 1 m 0.054 m instead
     /// of 0.062; at a quarter of the noise (seeds 3–14, 84 runs) about as before (60 runs within
-    /// 0.5 m instead of 62, the mean after the rigid fit 0.168 m instead of 0.175). The front end alone,
-    /// matching the whole map, keeps its own: on the real-map benchmark's pieces, mapped so at a
-    /// quarter of the noise (seeds 1–8), 0.05 left 10 more of them broken. [`Self::for_simulator`]:
-    /// `None`.
+    /// 0.5 m instead of 62, the mean after the rigid fit 0.168 m instead of 0.175). The front end
+    /// alone, matching the whole map, keeps its own: on the real-map benchmark's pieces, mapped so
+    /// at a quarter of the noise (seeds 1–8), 0.05 left 10 more of them broken.
+    /// [`Self::for_simulator`]: `None`.
     pub front_end_prior_weight: Option<f64>,
     /// The optimiser.
     pub optimizer: OptimizerOptions,
