@@ -43,7 +43,8 @@ printf '%s\n' "${jobs[@]}" | xargs -P "$(nproc)" -L 1 bash -c '
   rpe=$(awk "/^slam /{print \$7}" "$out.txt")
   ms=$(awk "/ms per scan/{print \$(NF-8)}" "$out.txt")
   passes=$(awk "/^passes/{s=\$(NF-2)} /^ +reference/{r=\$(NF-2)} END{if (s) print s \"/\" r}" "$out.txt")
-  echo "$name seed $1 ATE ${ate:-failed} aligned ${aligned:-failed} RPE ${rpe:-failed} ms/scan ${ms:-failed} passes-cm(slam/log) ${passes:--}"' | sort | tee "$work/all.txt"
+  near=$(awk "/^neighbours/{s=\$3; r=\$6; c=\$(NF-3)} END{if (s) print s \"/\" r \" closer \" c}" "$out.txt")
+  echo "$name seed $1 ATE ${ate:-failed} aligned ${aligned:-failed} RPE ${rpe:-failed} ms/scan ${ms:-failed} passes-cm(slam/log) ${passes:--} neighbours-cm(slam/log) ${near:--}"' | sort | tee "$work/all.txt"
 for column in 5:ATE 7:aligned-ATE 9:RPE-1m 11:ms-per-scan; do
   awk -v c="${column%%:*}" '{print $c}' "$work/all.txt" | sort -g | awk -v label="${column#*:}" '
     {a[NR]=$1} END {printf "runs %d, %s median %.3f, worst %.3f\n", NR, label, a[int((NR+1)/2)], a[NR]}'

@@ -985,6 +985,18 @@ fn print_slam(r: &ReplayReport, out: &Path) {
             println!("           reference {}", figure(reference));
         }
     }
+    if let Some(n) = &r.neighbours {
+        let reference = n.reference.map_or(String::new(), |f| {
+            format!(", reference {:.2} cm", 100.0 * f.median_m)
+        });
+        let closer = n.slam_closer_share.map_or(String::new(), |s| {
+            format!("; the slam's pose closer in {:.0} % of scans", 100.0 * s)
+        });
+        println!(
+            "neighbours slam {:.2} cm{reference} median from a scan's returns to its neighbours'{closer}",
+            100.0 * n.slam.median_m
+        );
+    }
     if let Some(lc) = &r.loop_closure {
         println!(
             "loop closure: {} submaps, {} closures found, {} kept, {} rejected, {} held for agreement ({} confirmed); {} optimisations in {:.3} s, search {:.3} s",

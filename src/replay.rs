@@ -17,8 +17,9 @@ use crate::pose::{pose, position};
 use crate::ros2::{Bag, BagTopics, OdometrySource, is_bag, read_scans};
 use crate::scenario::OdometryNoise;
 use crate::score::{
-    AbsoluteError, Consistency, ConsistencyOptions, RelativeError, absolute_error,
-    aligned_absolute_error, cross_pass_consistency, relative_error,
+    AbsoluteError, Consistency, ConsistencyOptions, NeighbourFit, NeighbourOptions, RelativeError,
+    absolute_error, aligned_absolute_error, cross_pass_consistency, neighbour_fit, relative_error,
+    summarise_neighbour_fit,
 };
 use crate::sim::odometry::{decompose_motion, sample_motion};
 use crate::slam::loop_closure::{BackEndStats, Closure};
@@ -112,6 +113,10 @@ pub struct ReplayReport {
     /// How well the scans of different passes agree at the SLAM's poses, and at the log's
     /// poses: no reference needed (absent when the log never comes back to a place).
     pub consistency: Option<ConsistencyReport>,
+    /// How well each scan lies on the scans just before and after it, at the SLAM's poses and at
+    /// the reference's: a local error against the reference that its own scans do not bear out
+    /// is the reference's (absent when no scan sees what its neighbours see).
+    pub neighbours: Option<NeighbourReport>,
     /// What the back end did (absent with `--no-loop-closure`).
     pub loop_closure: Option<BackEndStats>,
     /// The loop closures kept: the closing scan and the first scan of the submap it matched
@@ -126,6 +131,45 @@ pub struct ConsistencyReport {
     pub slam: Consistency,
     /// At the reference's (the log's own poses, or a bag's ground truth).
     pub reference: Option<Consistency>,
+}
+
+/// `slam.json`'s `neighbours`.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct NeighbourReport {
+    /// At the SLAM's poses.
+    pub slam: NeighbourFit,
+    /// At the reference's.
+    pub reference: Option<NeighbourFit>,
+    /// Share of the scans with a figure at both where the SLAM's pose lies its scan closer to its
+    /// neighbours' than the reference's does (ties count half).
+    pub slam_closer_share: Option<f64>,
+}
+
+impl NeighbourReport {
+    /// The report of `returns` at `estimate` and at `reference`.
+    fn of(estimate: &[Pose2], reference: &[Pose2], returns: &[Vec<Point2<f64>>]) -> Option<Self> {
+        let options = NeighbourOptions::default();
+        let slam = neighbour_fit(estimate, returns, &options);
+        let theirs = neighbour_fit(reference, returns, &options);
+        let both: Vec<(f64, f64)> = slam
+            .iter()
+            .zip(&theirs)
+            .filter_map(|(a, b)| a.zip(*b))
+            .collect();
+        let closer = both
+            .iter()
+            .map(|(a, b)| match a.total_cmp(b) {
+                std::cmp::Ordering::Less => 1.0,
+                std::cmp::Ordering::Equal => 0.5,
+                std::cmp::Ordering::Greater => 0.0,
+            })
+            .sum::<f64>();
+        Some(Self {
+            slam: summarise_neighbour_fit(&slam)?,
+            reference: summarise_neighbour_fit(&theirs),
+            slam_closer_share: (!both.is_empty()).then(|| closer / both.len() as f64),
+        })
+    }
 }
 
 /// The returns of each scan that SLAM uses, in the robot's frame.
@@ -400,6 +444,7 @@ pub fn replay(log: &Path, opts: &ReplayOptions) -> Result<ReplayReport> {
         odometry_ate: absolute_error(&odometry, &reference),
         odometry_rpe_1m: relative_error(&odometry, &reference, 1.0),
         consistency,
+        neighbours: NeighbourReport::of(&estimate, &reference, &returns),
         loop_closure: slam.back_end_stats(),
         closures: slam.closures().to_vec(),
     };

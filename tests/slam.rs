@@ -152,7 +152,16 @@ fn intel_log_with_perturbed_odometry_beats_gmappings_relative_error() {
             "seed {seed}: {passes:?}"
         );
         assert!(passes.slam.mean_m < 1.5 * reference.mean_m, "{passes:?}");
+        // Each scan lies on its neighbours' within a centimetre or two, and more of them closer
+        // at the SLAM's poses than at the log's.
+        let neighbours = r.neighbours.unwrap();
+        assert!(
+            neighbours.slam.median_m < 0.02 && neighbours.slam_closer_share.unwrap() > 0.5,
+            "seed {seed}: {neighbours:?}"
+        );
         assert!(out.join("map.yaml").exists() && out.join("slam.json").exists());
+        let json = std::fs::read_to_string(out.join("slam.json")).unwrap();
+        assert!(json.contains("\"slam_closer_share\""), "{json}");
     }
 }
 

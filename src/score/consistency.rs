@@ -1,10 +1,17 @@
-//! A trajectory judged by its own scans, with no reference: where the robot passed a place twice,
-//! the walls its two passes saw should lie on each other. Each return is compared with the nearest
-//! return of a scan taken at least `min_travel_apart_m` of travel earlier or later (another pass);
-//! a crisp map has them a centimetre or two apart, a bent or doubled one farther, or beyond the
-//! radius. The same scans at the reference's poses give the reference's own figure, which says how
-//! far an error against the reference can be trusted: the public "corrected" logs' poses are
-//! themselves a SLAM's output.
+//! A trajectory judged by its own scans, with no reference.
+//!
+//! Across passes ([`cross_pass_consistency`]): where the robot passed a place twice, the walls its
+//! two passes saw should lie on each other. Each return is compared with the nearest return of a
+//! scan taken at least `min_travel_apart_m` of travel earlier or later (another pass); a crisp map
+//! has them a centimetre or two apart, a bent or doubled one farther, or beyond the radius.
+//!
+//! Between neighbours ([`neighbour_fit`]): each scan's returns should lie on those of the scans
+//! just before and after it; a pose off by a few centimetres shows there, whatever the rest of the
+//! trajectory does.
+//!
+//! The same scans at the reference's poses give the reference's own figures, which say how far an
+//! error against the reference can be trusted: the public "corrected" logs' poses are themselves a
+//! SLAM's output.
 
 use crate::pose::Pose2;
 use nalgebra::Point2;
@@ -56,14 +63,7 @@ pub fn cross_pass_consistency(
     options: &ConsistencyOptions,
 ) -> Option<Consistency> {
     assert_eq!(poses.len(), scans.len(), "one pose per scan");
-    let mut travel = Vec::with_capacity(poses.len());
-    let mut so_far = 0.0;
-    for (i, pose) in poses.iter().enumerate() {
-        if i > 0 {
-            so_far += (pose.translation.vector - poses[i - 1].translation.vector).norm();
-        }
-        travel.push(so_far);
-    }
+    let travel = travel_along(poses);
     let placed: Vec<(Point2<f64>, f64)> = poses
         .iter()
         .zip(scans)
@@ -95,6 +95,116 @@ pub fn cross_pass_consistency(
     })
 }
 
+/// What counts as a scan's neighbour and as agreeing, for [`neighbour_fit`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NeighbourOptions {
+    /// Returns farther than this from the sensor are left out (m). Default 15 m.
+    pub max_range_m: f64,
+    /// A scan's neighbours are the other scans within this much travel of it (m). Default 2 m:
+    /// the two to four scans on either side of a logged scan, where the chain's own error is a
+    /// centimetre or two and a pose's error shows as its own.
+    pub within_travel_m: f64,
+    /// A return with no neighbour's return nearer than this (m) is left out (it saw what they
+    /// did not). Default 0.25 m.
+    pub radius_m: f64,
+    /// A scan with fewer returns near a neighbour's than this has no figure. Default 20.
+    pub min_returns: usize,
+}
+
+impl Default for NeighbourOptions {
+    fn default() -> Self {
+        Self {
+            max_range_m: 15.0,
+            within_travel_m: 2.0,
+            radius_m: 0.25,
+            min_returns: 20,
+        }
+    }
+}
+
+/// How well a trajectory's scans lie on their neighbours', over the scans that have a figure.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct NeighbourFit {
+    /// Scans with a figure.
+    pub scans: usize,
+    /// Median over those scans of each one's median distance from its returns to the nearest
+    /// return of a neighbour (m).
+    pub median_m: f64,
+    /// Their mean (m).
+    pub mean_m: f64,
+}
+
+/// Each scan's median distance (m) from its returns to the nearest return of a neighbouring scan
+/// (another scan within `within_travel_m` of travel), `None` for a scan with fewer than
+/// `min_returns` returns near one: a local figure of a trajectory with no reference needed.
+/// A pose's own error shows here, and an error against a reference's poses that the reference's
+/// scans do not bear out is the reference's.
+pub fn neighbour_fit(
+    poses: &[Pose2],
+    scans: &[Vec<Point2<f64>>],
+    options: &NeighbourOptions,
+) -> Vec<Option<f64>> {
+    assert_eq!(poses.len(), scans.len(), "one pose per scan");
+    let travel = travel_along(poses);
+    let placed: Vec<(Point2<f64>, (f64, usize))> = poses
+        .iter()
+        .zip(scans)
+        .enumerate()
+        .flat_map(|(k, (pose, points))| {
+            let t = travel[k];
+            points
+                .iter()
+                .filter(|p| p.coords.norm() <= options.max_range_m)
+                .map(move |p| (pose * p, (t, k)))
+        })
+        .collect();
+    let grid = CellGrid::new(&placed, options.radius_m);
+    let mut per_scan: Vec<Vec<f64>> = vec![Vec::new(); poses.len()];
+    for &(p, (t, k)) in &placed {
+        let neighbour = |(u, j): (f64, usize)| j != k && (t - u).abs() <= options.within_travel_m;
+        let best = grid.nearest(&placed, p, neighbour);
+        if best < options.radius_m {
+            per_scan[k].push(best);
+        }
+    }
+    per_scan
+        .into_iter()
+        .map(|mut d| {
+            (d.len() >= options.min_returns.max(1)).then(|| {
+                d.sort_by(f64::total_cmp);
+                d[d.len() / 2]
+            })
+        })
+        .collect()
+}
+
+/// The figure of [`neighbour_fit`]'s scans, `None` when no scan has one.
+pub fn summarise_neighbour_fit(per_scan: &[Option<f64>]) -> Option<NeighbourFit> {
+    let mut d: Vec<f64> = per_scan.iter().flatten().copied().collect();
+    if d.is_empty() {
+        return None;
+    }
+    d.sort_by(f64::total_cmp);
+    Some(NeighbourFit {
+        scans: d.len(),
+        median_m: d[d.len() / 2],
+        mean_m: d.iter().sum::<f64>() / d.len() as f64,
+    })
+}
+
+/// Travel along `poses` up to each (m).
+fn travel_along(poses: &[Pose2]) -> Vec<f64> {
+    let mut travel = Vec::with_capacity(poses.len());
+    let mut so_far = 0.0;
+    for (i, pose) in poses.iter().enumerate() {
+        if i > 0 {
+            so_far += (pose.translation.vector - poses[i - 1].translation.vector).norm();
+        }
+        travel.push(so_far);
+    }
+    travel
+}
+
 /// Cells of this many a radius a side: the nearest other pass's return is usually a centimetre
 /// or two away, and the search stops at the first ring of cells farther than that. With cells
 /// of one radius and their eight neighbours all searched, it was 13 % of `mrmap slam`'s
@@ -118,7 +228,7 @@ struct CellGrid {
 }
 
 impl CellGrid {
-    fn new(placed: &[(Point2<f64>, f64)], radius: f64) -> Self {
+    fn new<K>(placed: &[(Point2<f64>, K)], radius: f64) -> Self {
         let (mut lo, mut hi) = (
             (f64::INFINITY, f64::INFINITY),
             (f64::NEG_INFINITY, f64::NEG_INFINITY),
@@ -178,11 +288,11 @@ impl CellGrid {
     /// The distance from `p` to the nearest return whose travel `counts`, or the radius when none
     /// lies nearer. Rings of cells are searched outwards until the next ring lies no nearer than
     /// the best so far: the returns it leaves could not have lowered the minimum.
-    fn nearest(
+    fn nearest<K: Copy>(
         &self,
-        placed: &[(Point2<f64>, f64)],
+        placed: &[(Point2<f64>, K)],
         p: Point2<f64>,
-        counts: impl Fn(f64) -> bool,
+        counts: impl Fn(K) -> bool,
     ) -> f64 {
         let (col, row) = self.cell_of(&p);
         let mut best = self.radius;
@@ -323,6 +433,62 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn scans_at_their_true_poses_lie_closer_on_their_neighbours_than_at_jittered_ones() {
+        for seed in 0..5 {
+            let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+            // A walk across the room, scans 0.3 m apart (neighbours within 2 m: six or so a side).
+            let truth: Vec<Pose2> = (0..15)
+                .map(|k| {
+                    pose(
+                        -2.1 + 0.3 * k as f64,
+                        0.4 * (k as f64 * 0.5).sin(),
+                        0.1 * k as f64,
+                    )
+                })
+                .collect();
+            let scans: Vec<_> = truth.iter().map(|p| room_scan(p, &mut rng)).collect();
+            // Every pose off by 3 cm and 0.5° in a random direction, as a noisy reference is.
+            let jittered: Vec<Pose2> = truth
+                .iter()
+                .map(|p| {
+                    let a = rng.random_range(0.0..std::f64::consts::TAU);
+                    let turn = if rng.random_bool(0.5) { 0.5f64 } else { -0.5 };
+                    p * pose(0.03 * a.cos(), 0.03 * a.sin(), turn.to_radians())
+                })
+                .collect();
+            let options = NeighbourOptions::default();
+            let right = neighbour_fit(&truth, &scans, &options);
+            let wrong = neighbour_fit(&jittered, &scans, &options);
+            assert!(right.iter().all(Option::is_some), "{right:?}");
+            let closer = right
+                .iter()
+                .zip(&wrong)
+                .filter(|(r, w)| r.unwrap() < w.unwrap())
+                .count();
+            assert!(closer >= 13, "seed {seed}: {closer} of 15 closer");
+            let (r, w) = (
+                summarise_neighbour_fit(&right).unwrap(),
+                summarise_neighbour_fit(&wrong).unwrap(),
+            );
+            // The walls' own noise (±1 cm) is what is left at the true poses.
+            assert!(r.median_m < 0.01, "{r:?}");
+            assert!(w.median_m > 2.0 * r.median_m, "{w:?} against {r:?}");
+        }
+    }
+
+    #[test]
+    fn a_scan_that_sees_nothing_its_neighbours_see_has_no_neighbour_figure() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+        let poses = [pose(0.0, 0.0, 0.0), pose(10.0, 0.0, 0.0)];
+        let scans: Vec<_> = poses.iter().map(|p| room_scan(p, &mut rng)).collect();
+        // 10 m of travel apart: no neighbours at all.
+        let fit = neighbour_fit(&poses, &scans, &NeighbourOptions::default());
+        assert_eq!(fit, vec![None, None]);
+        assert_eq!(summarise_neighbour_fit(&fit), None);
+        assert!(neighbour_fit(&[], &[], &NeighbourOptions::default()).is_empty());
     }
 
     #[test]

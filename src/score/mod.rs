@@ -5,7 +5,10 @@ pub mod consistency;
 pub mod metrics;
 pub mod trajectory;
 
-pub use consistency::{Consistency, ConsistencyOptions, cross_pass_consistency};
+pub use consistency::{
+    Consistency, ConsistencyOptions, NeighbourFit, NeighbourOptions, cross_pass_consistency,
+    neighbour_fit, summarise_neighbour_fit,
+};
 pub use metrics::{MapScore, score_map};
 pub use trajectory::{
     AbsoluteError, RelativeError, absolute_error, aligned_absolute_error, relative_error,
