@@ -140,8 +140,8 @@ pub struct NeighbourReport {
     pub slam: NeighbourFit,
     /// At the reference's.
     pub reference: Option<NeighbourFit>,
-    /// Share of the scans with a figure at both where the SLAM's pose lies its scan closer to its
-    /// neighbours' than the reference's does (ties count half).
+    /// Share of the scans with a figure at both poses whose returns lie closer to their
+    /// neighbours' at the SLAM's pose than at the reference's (ties count half).
     pub slam_closer_share: Option<f64>,
 }
 
