@@ -13,6 +13,7 @@
 //! error against the reference can be trusted: the public "corrected" logs' poses are themselves a
 //! SLAM's output.
 
+use super::trajectory::travel_along;
 use crate::pose::Pose2;
 use nalgebra::Point2;
 use serde::Serialize;
@@ -64,17 +65,7 @@ pub fn cross_pass_consistency(
 ) -> Option<Consistency> {
     assert_eq!(poses.len(), scans.len(), "one pose per scan");
     let travel = travel_along(poses);
-    let placed: Vec<(Point2<f64>, f64)> = poses
-        .iter()
-        .zip(scans)
-        .zip(&travel)
-        .flat_map(|((pose, points), &t)| {
-            points
-                .iter()
-                .filter(|p| p.coords.norm() <= options.max_range_m)
-                .map(move |p| (pose * p, t))
-        })
-        .collect();
+    let placed = placed_returns(poses, scans, options.max_range_m, |k| travel[k]);
     let grid = CellGrid::new(&placed, options.radius_m);
     let mut nearest: Vec<f64> = placed
         .iter()
@@ -146,18 +137,7 @@ pub fn neighbour_fit(
 ) -> Vec<Option<f64>> {
     assert_eq!(poses.len(), scans.len(), "one pose per scan");
     let travel = travel_along(poses);
-    let placed: Vec<(Point2<f64>, (f64, usize))> = poses
-        .iter()
-        .zip(scans)
-        .enumerate()
-        .flat_map(|(k, (pose, points))| {
-            let t = travel[k];
-            points
-                .iter()
-                .filter(|p| p.coords.norm() <= options.max_range_m)
-                .map(move |p| (pose * p, (t, k)))
-        })
-        .collect();
+    let placed = placed_returns(poses, scans, options.max_range_m, |k| (travel[k], k));
     let grid = CellGrid::new(&placed, options.radius_m);
     let mut per_scan: Vec<Vec<f64>> = vec![Vec::new(); poses.len()];
     for &(p, (t, k)) in &placed {
@@ -192,17 +172,26 @@ pub fn summarise_neighbour_fit(per_scan: &[Option<f64>]) -> Option<NeighbourFit>
     })
 }
 
-/// Travel along `poses` up to each (m).
-fn travel_along(poses: &[Pose2]) -> Vec<f64> {
-    let mut travel = Vec::with_capacity(poses.len());
-    let mut so_far = 0.0;
-    for (i, pose) in poses.iter().enumerate() {
-        if i > 0 {
-            so_far += (pose.translation.vector - poses[i - 1].translation.vector).norm();
-        }
-        travel.push(so_far);
-    }
-    travel
+/// Every return of `scans` within `max_range_m` of its sensor, placed by its scan's pose, with
+/// what `tag` says of its scan (by index).
+fn placed_returns<K>(
+    poses: &[Pose2],
+    scans: &[Vec<Point2<f64>>],
+    max_range_m: f64,
+    tag: impl Fn(usize) -> K,
+) -> Vec<(Point2<f64>, K)> {
+    let tag = &tag;
+    poses
+        .iter()
+        .zip(scans)
+        .enumerate()
+        .flat_map(|(k, (pose, points))| {
+            points
+                .iter()
+                .filter(move |p| p.coords.norm() <= max_range_m)
+                .map(move |p| (pose * p, tag(k)))
+        })
+        .collect()
 }
 
 /// Cells of this many a radius a side: the nearest other pass's return is usually a centimetre

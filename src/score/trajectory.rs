@@ -76,6 +76,19 @@ pub struct RelativeError {
     pub pairs: usize,
 }
 
+/// Travel along `poses` up to each (m): the sums of the straight steps between them.
+pub(crate) fn travel_along(poses: &[Pose2]) -> Vec<f64> {
+    let mut travel = Vec::with_capacity(poses.len());
+    let mut so_far = 0.0;
+    for (i, pose) in poses.iter().enumerate() {
+        if i > 0 {
+            so_far += (pose.translation.vector - poses[i - 1].translation.vector).norm();
+        }
+        travel.push(so_far);
+    }
+    travel
+}
+
 /// The ATE of `estimate` against `reference` (equal lengths), `None` when empty.
 pub fn absolute_error(estimate: &[Pose2], reference: &[Pose2]) -> Option<AbsoluteError> {
     assert_eq!(estimate.len(), reference.len(), "one reference per pose");
@@ -108,11 +121,7 @@ pub fn relative_error(
     spacing_m: f64,
 ) -> Option<RelativeError> {
     assert_eq!(estimate.len(), reference.len(), "one reference per pose");
-    let mut travel = vec![0.0; reference.len()];
-    for k in 1..reference.len() {
-        travel[k] = travel[k - 1]
-            + (reference[k].translation.vector - reference[k - 1].translation.vector).norm();
-    }
+    let travel = travel_along(reference);
     let mut errors = Vec::new();
     let mut rotations = 0.0;
     let mut j = 0;
