@@ -488,7 +488,6 @@ pub fn build(
         ReferenceHeadings::Exact,
         options.different_per_plan,
         options.seed,
-        &options.align,
     ))
 }
 

@@ -11,7 +11,9 @@
 //! placed in the log's frame by a least-squares fit of its SLAM trajectory to the corrected poses
 //! (rotation and translation, no scale), over the scans near the area the two pieces share (a
 //! SLAM map bends a little, so a fit over the whole trajectory can be off where the maps meet);
-//! then the truth is refined on the two maps' walls, and how far that moved it is reported. A
+//! then the truth is refined on the two maps' walls by the harness's own ICP
+//! ([`super::wall_icp`], nothing of the merge engine's, so that the truth does not lean towards
+//! the answer of the method it judges), and how far that moved it is reported. A
 //! piece whose SLAM broke (its trajectory does not fit the corrected poses) makes its cases
 //! `broken`: reported apart, not counted as the merger's failure.
 //!
@@ -20,9 +22,7 @@
 use crate::error::{Error, Result};
 use crate::grid::resample::PlacedGrid;
 use crate::grid::{CellState, OccupancyGrid};
-use crate::merge::align::{
-    AlignOptions, AlignStatus, Hypothesis, align, align_near, axis_aligned, refine_at,
-};
+use crate::merge::align::{AlignOptions, AlignStatus, Hypothesis, align, axis_aligned, refine_at};
 use crate::merge::evaluation::{
     NEAR_MISS_CELLS, NEAR_MISS_DEG, Outcome, SUCCESS_CELLS, SUCCESS_DEG,
 };
@@ -394,7 +394,6 @@ pub fn same_building_cases(
     pieces: &[PieceMap],
     offset: usize,
     headings: ReferenceHeadings,
-    options: &AlignOptions,
 ) -> Vec<RealCase> {
     let mut out = Vec::new();
     for i in 0..pieces.len() {
@@ -406,18 +405,15 @@ pub fn same_building_cases(
             let (fb, rb) = fit_frame(&pb.trajectory, &pb.reference, headings, Some(&near_b));
             let fitted = fa.inverse() * fb;
             let centre = known_centroid(&pb.map);
-            // The fit refined on the maps' walls: searched around (±1 m, ±5°) and refined as the
-            // aligner refines, the best fit kept among the hypotheses near enough to be trusted.
-            let refined = align_near(&pa.map, &pb.map, options, &fitted)
-                .hypotheses
-                .into_iter()
-                .map(|h| (errors(&h.transform, &fitted, &centre), h))
+            // The fit refined on the maps' walls, by the harness's own ICP rather than the
+            // aligner it judges, and kept when it moved no farther than it can be trusted.
+            let refined = super::wall_icp::refine_on_walls(&pa.map, &pb.map, &fitted)
+                .map(|t| (errors(&t, &fitted, &centre), t))
                 .filter(|(moved, _)| {
                     moved.0 <= TRUSTED_REFINEMENT_DEG && moved.1 <= TRUSTED_REFINEMENT_M
-                })
-                .max_by(|x, y| x.1.fit.total_cmp(&y.1.fit));
+                });
             let (truth, refinement) = match refined {
-                Some((moved, h)) => (h.transform, Some(moved)),
+                Some((moved, t)) => (t, Some(moved)),
                 None => (fitted, None),
             };
             let res = pa
@@ -651,7 +647,6 @@ pub fn build(
         ReferenceHeadings::Estimated,
         options.different_per_log,
         options.seed,
-        &options.align,
     ))
 }
 
@@ -663,14 +658,13 @@ pub fn cases_of_buildings(
     headings: ReferenceHeadings,
     different_per_building: usize,
     seed: u64,
-    options: &AlignOptions,
 ) -> (Vec<PieceMap>, Vec<RealCase>) {
     let mut pieces: Vec<PieceMap> = Vec::new();
     let mut cases = Vec::new();
     let mut ranges = Vec::new();
     for mine in buildings {
         let offset = pieces.len();
-        cases.extend(same_building_cases(&mine, offset, headings, options));
+        cases.extend(same_building_cases(&mine, offset, headings));
         ranges.push(offset..offset + mine.len());
         pieces.extend(mine);
     }

@@ -5,3 +5,4 @@ pub mod floorplan_tours;
 pub mod log_pieces;
 pub mod pictures;
 pub mod saved_cases;
+pub mod wall_icp;
