@@ -28,6 +28,7 @@ pub mod score;
 pub mod sensing;
 pub mod sim;
 pub mod slam;
+pub mod spatial;
 #[cfg(feature = "viewer")]
 pub mod view;
 pub mod world;

@@ -10,6 +10,7 @@
 
 use crate::grid::{CellState, OccupancyGrid};
 use crate::pose::{Pose2, pose};
+use crate::spatial::PointCells;
 use nalgebra::{Point2, Vector2};
 
 /// Pairs farther apart than this, first (m); each stage then halves it, down to
@@ -37,8 +38,7 @@ const MAX_FLATNESS: f64 = 0.1;
 pub fn refine_on_walls(a: &OccupancyGrid, b: &OccupancyGrid, start: &Pose2) -> Option<Pose2> {
     let cell = a.geometry().resolution().max(b.geometry().resolution());
     let normal_reach = NORMAL_REACH_CELLS * a.geometry().resolution();
-    let targets = Buckets::new(wall_cells(a), FIRST_REACH_M.max(normal_reach));
-    let targets = Lines::new(targets, normal_reach);
+    let targets = Lines::new(wall_cells(a), normal_reach, FIRST_REACH_M);
     let sources = wall_cells(b);
     let mut at = *start;
     let mut reach = FIRST_REACH_M;
@@ -74,117 +74,27 @@ fn wall_cells(map: &OccupancyGrid) -> Vec<Point2<f64>> {
         .collect()
 }
 
-/// Points sorted into square buckets as wide as the farthest pairing, so that a point's nearest
-/// neighbour within that distance lies in its bucket or one of the eight around it.
-struct Buckets {
-    side: f64,
-    origin: (f64, f64),
-    width: usize,
-    height: usize,
-    /// The points of bucket k are `points[start[k]..start[k + 1]]`.
-    start: Vec<usize>,
-    points: Vec<Point2<f64>>,
-}
-
-impl Buckets {
-    fn new(points: Vec<Point2<f64>>, side: f64) -> Self {
-        let lo = points.iter().fold((f64::INFINITY, f64::INFINITY), |m, p| {
-            (m.0.min(p.x), m.1.min(p.y))
-        });
-        let hi = points
-            .iter()
-            .fold((f64::NEG_INFINITY, f64::NEG_INFINITY), |m, p| {
-                (m.0.max(p.x), m.1.max(p.y))
-            });
-        let origin = if points.is_empty() { (0.0, 0.0) } else { lo };
-        let span = |l: f64, h: f64| {
-            if points.is_empty() {
-                1
-            } else {
-                ((h - l) / side).floor() as usize + 1
-            }
-        };
-        let (width, height) = (span(lo.0, hi.0), span(lo.1, hi.1));
-        let key = |p: &Point2<f64>| {
-            let c = ((p.x - origin.0) / side).floor() as usize;
-            let r = ((p.y - origin.1) / side).floor() as usize;
-            r.min(height - 1) * width + c.min(width - 1)
-        };
-        let mut start = vec![0usize; width * height + 1];
-        for p in &points {
-            start[key(p) + 1] += 1;
-        }
-        for k in 0..width * height {
-            start[k + 1] += start[k];
-        }
-        let mut next = start.clone();
-        let mut sorted = vec![Point2::origin(); points.len()];
-        for p in &points {
-            let k = key(p);
-            sorted[next[k]] = *p;
-            next[k] += 1;
-        }
-        Self {
-            side,
-            origin,
-            width,
-            height,
-            start,
-            points: sorted,
-        }
-    }
-
-    /// The points within `reach` (at most the buckets' side) of `q`.
-    fn within<'a>(
-        &'a self,
-        q: &'a Point2<f64>,
-        reach: f64,
-    ) -> impl Iterator<Item = &'a Point2<f64>> + 'a {
-        self.around(q)
-            .flat_map(move |k| &self.points[self.start[k]..self.start[k + 1]])
-            .filter(move |p| (*p - q).norm_squared() <= reach * reach)
-    }
-
-    /// The buckets that hold `q` and the eight around it.
-    fn around(&self, q: &Point2<f64>) -> impl Iterator<Item = usize> + '_ {
-        let c = ((q.x - self.origin.0) / self.side).floor() as i64;
-        let r = ((q.y - self.origin.1) / self.side).floor() as i64;
-        (r - 1..=r + 1)
-            .flat_map(move |row| (c - 1..=c + 1).map(move |col| (row, col)))
-            .filter(|&(row, col)| {
-                row >= 0 && col >= 0 && row < self.height as i64 && col < self.width as i64
-            })
-            .map(|(row, col)| row as usize * self.width + col as usize)
-    }
-
-    /// The index of the nearest point within `reach` (at most the buckets' side) of `q`, if any.
-    fn nearest(&self, q: &Point2<f64>, reach: f64) -> Option<usize> {
-        let mut best: Option<(f64, usize)> = None;
-        for k in self.around(q) {
-            for i in self.start[k]..self.start[k + 1] {
-                let d2 = (self.points[i] - q).norm_squared();
-                if d2 <= reach * reach && best.is_none_or(|(b, _)| d2 < b) {
-                    best = Some((d2, i));
-                }
-            }
-        }
-        best.map(|(_, i)| i)
-    }
-}
-
-/// A's wall cells, each with the normal of the wall through it (`None` at corners and clutter).
+/// A's wall cells, each with the normal of the wall through it (`None` at corners and clutter),
+/// in cells for the searches.
 struct Lines {
-    buckets: Buckets,
-    normals: Vec<Option<Vector2<f64>>>,
+    walls: Vec<(Point2<f64>, Option<Vector2<f64>>)>,
+    cells: PointCells,
 }
 
 impl Lines {
-    fn new(buckets: Buckets, reach: f64) -> Self {
-        let normals = buckets
-            .points
+    /// `walls`' normals from their neighbours within `normal_reach`, in cells for searches within
+    /// `reach` at most (and that).
+    fn new(walls: Vec<Point2<f64>>, normal_reach: f64, reach: f64) -> Self {
+        let mut walls: Vec<(Point2<f64>, Option<Vector2<f64>>)> =
+            walls.into_iter().map(|p| (p, None)).collect();
+        let cells = PointCells::new(&walls, reach.max(normal_reach));
+        let normals: Vec<Option<Vector2<f64>>> = walls
             .iter()
-            .map(|p| {
-                let near: Vec<Vector2<f64>> = buckets.within(p, reach).map(|q| q.coords).collect();
+            .map(|&(p, _)| {
+                let near: Vec<Vector2<f64>> = cells
+                    .within(&walls, p, normal_reach)
+                    .map(|j| walls[j].0.coords)
+                    .collect();
                 if near.len() < 3 {
                     return None;
                 }
@@ -203,20 +113,23 @@ impl Lines {
                     .then(|| eigen.eigenvectors.column(small).into_owned())
             })
             .collect();
-        Self { buckets, normals }
+        for (wall, normal) in walls.iter_mut().zip(normals) {
+            wall.1 = normal;
+        }
+        Self { walls, cells }
     }
 
-    /// Each source point (B's frame) that, placed at `at`, has a wall cell with a normal within
-    /// `reach`: the placed point, the cell and its normal, the nearest [`KEPT_SHARE`] of them by
-    /// their distance across the wall.
+    /// Each source point (B's frame) that, placed at `at`, has a wall cell within `reach` and
+    /// that cell a normal: the placed point, the cell and its normal, the nearest [`KEPT_SHARE`]
+    /// of them by their distance across the wall.
     fn pairs(&self, sources: &[Point2<f64>], at: &Pose2, reach: f64) -> Vec<Pair> {
         let mut found: Vec<(f64, Pair)> = sources
             .iter()
             .filter_map(|s| {
                 let placed = at * s;
-                let k = self.buckets.nearest(&placed, reach)?;
-                let normal = self.normals[k]?;
-                let target = self.buckets.points[k];
+                let (k, _) = self.cells.nearest(&self.walls, placed, reach, |_| true)?;
+                let (target, normal) = self.walls[k];
+                let normal = normal?;
                 let across = normal.dot(&(placed - target));
                 Some((
                     across.abs(),

@@ -15,6 +15,7 @@
 
 use super::trajectory::travel_along;
 use crate::pose::Pose2;
+use crate::spatial::PointCells;
 use nalgebra::Point2;
 use serde::Serialize;
 
@@ -66,12 +67,14 @@ pub fn cross_pass_consistency(
     assert_eq!(poses.len(), scans.len(), "one pose per scan");
     let travel = travel_along(poses);
     let placed = placed_returns(poses, scans, options.max_range_m, |k| travel[k]);
-    let grid = CellGrid::new(&placed, options.radius_m);
+    let grid = PointCells::new(&placed, options.radius_m);
     let mut nearest: Vec<f64> = placed
         .iter()
         .filter_map(|&(p, t)| {
-            let best = grid.nearest(&placed, p, |u| (t - u).abs() >= options.min_travel_apart_m);
-            (best < options.radius_m).then_some(best)
+            grid.nearest(&placed, p, options.radius_m, |u| {
+                (t - u).abs() >= options.min_travel_apart_m
+            })
+            .map(|(_, d)| d)
         })
         .collect();
     if nearest.is_empty() {
@@ -138,13 +141,12 @@ pub fn neighbour_fit(
     assert_eq!(poses.len(), scans.len(), "one pose per scan");
     let travel = travel_along(poses);
     let placed = placed_returns(poses, scans, options.max_range_m, |k| (travel[k], k));
-    let grid = CellGrid::new(&placed, options.radius_m);
+    let grid = PointCells::new(&placed, options.radius_m);
     let mut per_scan: Vec<Vec<f64>> = vec![Vec::new(); poses.len()];
     for &(p, (t, k)) in &placed {
         let neighbour = |(u, j): (f64, usize)| j != k && (t - u).abs() <= options.within_travel_m;
-        let best = grid.nearest(&placed, p, neighbour);
-        if best < options.radius_m {
-            per_scan[k].push(best);
+        if let Some((_, d)) = grid.nearest(&placed, p, options.radius_m, neighbour) {
+            per_scan[k].push(d);
         }
     }
     per_scan
@@ -192,126 +194,6 @@ fn placed_returns<K>(
                 .map(move |p| (pose * p, tag(k)))
         })
         .collect()
-}
-
-/// Cells of this many a radius a side: the nearest other pass's return is usually a centimetre
-/// or two away, and the search stops at the first ring of cells farther than that. With cells
-/// of one radius and their eight neighbours all searched, it was 13 % of `mrmap slam`'s
-/// instructions on Intel, whose walls are seen again and again.
-const CELLS_PER_RADIUS: usize = 4;
-/// Cells at most in the grid, about (a log that spans kilometres gets coarser cells).
-const MAX_CELLS: usize = 1 << 22;
-
-/// The returns sorted into square cells over their bounding box (compressed rows: the returns
-/// of cell c are `order[start[c]..start[c + 1]]`).
-struct CellGrid {
-    radius: f64,
-    side: f64,
-    /// Cells the radius spans: the rings searched at most.
-    reach: i64,
-    origin: (f64, f64),
-    width: i64,
-    height: i64,
-    start: Vec<u32>,
-    order: Vec<u32>,
-}
-
-impl CellGrid {
-    fn new<K>(placed: &[(Point2<f64>, K)], radius: f64) -> Self {
-        let (mut lo, mut hi) = (
-            (f64::INFINITY, f64::INFINITY),
-            (f64::NEG_INFINITY, f64::NEG_INFINITY),
-        );
-        for (p, _) in placed {
-            lo = (lo.0.min(p.x), lo.1.min(p.y));
-            hi = (hi.0.max(p.x), hi.1.max(p.y));
-        }
-        if placed.is_empty() {
-            (lo, hi) = ((0.0, 0.0), (0.0, 0.0));
-        }
-        let (span_x, span_y) = (hi.0 - lo.0, hi.1 - lo.1);
-        let side =
-            (radius / CELLS_PER_RADIUS as f64).max((span_x * span_y / MAX_CELLS as f64).sqrt());
-        let width = (span_x / side).floor() as usize + 1;
-        let height = (span_y / side).floor() as usize + 1;
-        // Every return within the radius lies within this many cells on each axis.
-        let reach = ((radius / side).ceil() as i64).max(1);
-        let mut grid = Self {
-            radius,
-            side,
-            reach,
-            origin: lo,
-            width: width as i64,
-            height: height as i64,
-            start: vec![0; width * height + 1],
-            order: vec![0; placed.len()],
-        };
-        let cells: Vec<usize> = placed
-            .iter()
-            .map(|(p, _)| {
-                let (c, r) = grid.cell_of(p);
-                (r * grid.width + c) as usize
-            })
-            .collect();
-        for &c in &cells {
-            grid.start[c + 1] += 1;
-        }
-        for c in 0..width * height {
-            grid.start[c + 1] += grid.start[c];
-        }
-        let mut next = grid.start.clone();
-        for (i, &c) in cells.iter().enumerate() {
-            grid.order[next[c] as usize] = i as u32;
-            next[c] += 1;
-        }
-        grid
-    }
-
-    /// The cell (column, row) holding `p`; the bounding box's far edges fall in the last cells.
-    fn cell_of(&self, p: &Point2<f64>) -> (i64, i64) {
-        let col = ((p.x - self.origin.0) / self.side).floor() as i64;
-        let row = ((p.y - self.origin.1) / self.side).floor() as i64;
-        (col.min(self.width - 1), row.min(self.height - 1))
-    }
-
-    /// The distance from `p` to the nearest return whose travel `counts`, or the radius when none
-    /// lies nearer. Rings of cells are searched outwards until the next ring lies no nearer than
-    /// the best so far: the returns it leaves could not have lowered the minimum.
-    fn nearest<K: Copy>(
-        &self,
-        placed: &[(Point2<f64>, K)],
-        p: Point2<f64>,
-        counts: impl Fn(K) -> bool,
-    ) -> f64 {
-        let (col, row) = self.cell_of(&p);
-        let mut best = self.radius;
-        for ring in 0..=self.reach {
-            // A return in ring k lies at least k − 1 cells from p, which lies in ring 0's cell.
-            if ring > 0 && (ring - 1) as f64 * self.side >= best {
-                break;
-            }
-            for r in (row - ring).max(0)..=(row + ring).min(self.height - 1) {
-                let edge = r == row - ring || r == row + ring;
-                let step = if edge { 1 } else { (2 * ring).max(1) };
-                let mut c = col - ring;
-                while c <= col + ring {
-                    if (0..self.width).contains(&c) {
-                        let cell = (r * self.width + c) as usize;
-                        let members =
-                            &self.order[self.start[cell] as usize..self.start[cell + 1] as usize];
-                        for &j in members {
-                            let (q, u) = &placed[j as usize];
-                            if counts(*u) {
-                                best = best.min((p - q).norm());
-                            }
-                        }
-                    }
-                    c += step;
-                }
-            }
-        }
-        best
-    }
 }
 
 #[cfg(test)]
@@ -383,44 +265,6 @@ mod tests {
                 "{wrong:?} against {right:?}"
             );
             assert!(wrong.median_m > right.median_m);
-        }
-    }
-
-    #[test]
-    fn the_cell_search_finds_every_nearest_return_that_a_search_of_all_pairs_finds() {
-        // Clusters of returns (walls seen from several passes) and scattered ones, over spans
-        // from a room to one wide enough (20 km) that the grid has to take cells larger than
-        // the radius.
-        for (seed, span) in [(1, 4.0), (2, 40.0), (3, 0.0), (4, 2.0e4), (5, 1.0)] {
-            let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-            let mut placed = Vec::new();
-            for _ in 0..60 {
-                let centre =
-                    Point2::new(rng.random_range(0.0..=span), rng.random_range(0.0..=span));
-                for _ in 0..rng.random_range(1..40) {
-                    let p = centre
-                        + nalgebra::Vector2::new(
-                            rng.random_range(-0.3..0.3),
-                            rng.random_range(-0.3..0.3),
-                        );
-                    placed.push((p, rng.random_range(0.0..100.0)));
-                }
-            }
-            let radius = 0.25;
-            let counts = |t: f64, u: f64| (t - u).abs() >= 30.0;
-            let grid = CellGrid::new(&placed, radius);
-            for &(p, t) in &placed {
-                let all_pairs = placed
-                    .iter()
-                    .filter(|(_, u)| counts(t, *u))
-                    .map(|(q, _)| (p - q).norm())
-                    .fold(radius, f64::min);
-                assert_eq!(
-                    grid.nearest(&placed, p, |u| counts(t, u)),
-                    all_pairs,
-                    "seed {seed}"
-                );
-            }
         }
     }
 
